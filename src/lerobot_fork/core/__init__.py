@@ -1,0 +1,13 @@
+"""CoP-Miner's numeric core: numpy (and numba) arrays in, frozen dataclasses out. No I/O and no
+lerobot / h5py / robosuite / torch import anywhere in this subpackage."""
+
+from lerobot_fork.core.config import PRESETS, MinerConfig, get_preset
+from lerobot_fork.core.mine import BatchForks, PairFork, mine_pair, mine_pairs
+from lerobot_fork.core.pairing import PairManifest, build_pair_manifest
+from lerobot_fork.core.rules import RULES, Curation, FailureFork, apply_rule
+from lerobot_fork.core.splits import split_pairs
+
+__all__ = [
+    "PRESETS", "MinerConfig", "get_preset", "PairFork", "BatchForks", "mine_pair", "mine_pairs",
+    "PairManifest", "build_pair_manifest", "RULES", "Curation", "FailureFork", "apply_rule", "split_pairs",
+]

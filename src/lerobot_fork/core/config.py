@@ -1,0 +1,124 @@
+"""Every knob of the fork miner, with the paper's defaults (Sec. III-C, Appendix B), and the named presets
+of the paper's Tables XI and XIII."""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from dataclasses import dataclass, field
+
+from lerobot_fork.errors import ForkError
+
+ALIGNMENTS = ("time", "dtw")
+SELECTIONS = ("earliest", "argmax_candidate", "argmax")
+
+
+@dataclass(frozen=True)
+class MinerConfig:
+    chunk: int = 8  # H: action-chunk length of d_a (frames i .. i+H-1)
+    future: int = 12  # Delta: future offset of d_+
+    smooth_width: int = 5  # centred moving average of the score; 1 = no smoothing
+    min_prefix: int = 12  # a failure keeps max(min_prefix, tau_f) frames (clipped to its length)
+    score_quantile: float | None = 0.8  # candidates in the top score quintile; None = gate off
+    state_quantile: float | None = 0.6  # candidates with d_o <= this quantile of d_o; None = gate off
+    future_quantile: float | None = 0.7  # candidates with d_+ >= this quantile of d_+; None = gate off
+    selection: str = "earliest"  # earliest candidate | argmax_candidate (best candidate) | argmax (ignore gates)
+    align: str = "time"  # time: j(i) = round(i (Tf-1)/(Ts-1)); dtw: banded DTW on z-scored observations
+    dtw_radius: int = 25  # Sakoe-Chiba radius, around the normalized-time diagonal
+    use_action: bool = True  # score factor d_a
+    use_state: bool = True  # score factor exp(-d_o / sigma_o) (the "current-state gate")
+    use_future: bool = True  # score factor sigmoid((d_+ - m_+) / mad_+)
+
+    def __post_init__(self):
+        if self.chunk < 1 or self.future < 0 or self.smooth_width < 1 or self.min_prefix < 0:
+            raise ForkError(f"chunk >= 1, future >= 0, smooth_width >= 1, min_prefix >= 0 required: {self}")
+        for name in ("score_quantile", "state_quantile", "future_quantile"):
+            q = getattr(self, name)
+            if q is not None and not 0.0 <= q <= 1.0:
+                raise ForkError(f"{name} must be in [0, 1] or None, got {q}")
+        if self.align not in ALIGNMENTS:
+            raise ForkError(f"align must be one of {ALIGNMENTS}, got {self.align!r}")
+        if self.selection not in SELECTIONS:
+            raise ForkError(f"selection must be one of {SELECTIONS}, got {self.selection!r}")
+        if self.dtw_radius < 0:
+            raise ForkError(f"dtw_radius must be >= 0, got {self.dtw_radius}")
+        if not (self.use_action or self.use_state or self.use_future):
+            raise ForkError("at least one score term (use_action, use_state, use_future) must be on")
+
+    @property
+    def min_length(self) -> int:
+        """Shortest attempt the miner accepts: one full action chunk plus the future offset."""
+        return self.chunk + self.future
+
+    def replace(self, **changes) -> MinerConfig:
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    def hash(self) -> str:
+        """Stable short hash of every knob, recorded beside curated data."""
+        blob = json.dumps(self.to_dict(), sort_keys=True).encode()
+        return hashlib.sha256(blob).hexdigest()[:12]
+
+
+@dataclass(frozen=True)
+class Preset:
+    config: MinerConfig
+    doc: str = field(default="", compare=False)
+
+
+_PAPER = MinerConfig()
+
+# Table XI (selection-rule sensitivity) and Table XIII (score-term ablations). Choices where the paper
+# leaves a variant open are written in each doc string. Ablations change only the score terms; the gates
+# stay as in the default rule unless the variant's name says otherwise.
+PRESETS: dict[str, Preset] = {
+    "paper": Preset(_PAPER, "The paper's default rule (Sec. III-C), time alignment."),
+    "paper_dtw": Preset(_PAPER.replace(align="dtw"), "The default rule with banded-DTW progress alignment."),
+    "argmax_gate": Preset(
+        _PAPER.replace(selection="argmax_candidate"),
+        "Best-scoring candidate instead of the earliest one (Table XI 'argmax_gate').",
+    ),
+    "full_no_gates": Preset(
+        _PAPER.replace(state_quantile=None, future_quantile=None),
+        "Full score; the d_o and d_+ gates are off, the top-quintile gate and earliest rule stay (Table XI).",
+    ),
+    "future6": Preset(_PAPER.replace(future=6), "Future offset Delta = 6 (Table XI)."),
+    "future24": Preset(_PAPER.replace(future=24), "Future offset Delta = 24 (Table XI)."),
+    "loose_gates": Preset(
+        _PAPER.replace(score_quantile=0.7, state_quantile=0.7, future_quantile=0.6),
+        "Looser gates: top 30 % score, d_o <= p70, d_+ >= p60 (the paper gives no values; our choice).",
+    ),
+    "smooth1": Preset(_PAPER.replace(smooth_width=1), "No score smoothing (Table XI)."),
+    "state_future": Preset(
+        _PAPER.replace(use_action=False),
+        "Score = exp(-d_o/sigma_o) * sigmoid(d_+); no action term (Table XI 'state_future'; the same score "
+        "as Table XIII 'current-state gate + future').",
+    ),
+    "action_only": Preset(
+        _PAPER.replace(use_state=False, use_future=False), "Score = d_a (Table XIII 'Action only')."
+    ),
+    "action_future": Preset(_PAPER.replace(use_state=False), "Score = d_a * sigmoid(d_+) (Table XIII)."),
+    "state_gate_future": Preset(
+        _PAPER.replace(use_action=False),
+        "Score = exp(-d_o/sigma_o) * sigmoid(d_+) (Table XIII 'Current-state gate + future'); the paper's "
+        "'gate' is the soft factor exp(-d_o/sigma_o), so this equals state_future.",
+    ),
+    "action_state_gate": Preset(
+        _PAPER.replace(use_future=False), "Score = d_a * exp(-d_o/sigma_o) (Table XIII)."
+    ),
+    "future_only": Preset(
+        _PAPER.replace(use_action=False, use_state=False),
+        "Score = sigmoid((d_+ - m_+)/mad_+), monotone in d_+ (Table XIII 'Future state only').",
+    ),
+}
+
+
+def get_preset(name: str, **overrides) -> MinerConfig:
+    try:
+        config = PRESETS[name].config
+    except KeyError:
+        raise ForkError(f"unknown preset {name!r}; known: {', '.join(PRESETS)}") from None
+    return config.replace(**overrides) if overrides else config

@@ -1,0 +1,213 @@
+"""Mine the fork of one success/failure pair, or of many at once (one compiled loop over all pairs)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from lerobot_fork.core.align import dtw_map_nb
+from lerobot_fork.core.config import MinerConfig
+from lerobot_fork.core.score import fork_score, smooth
+from lerobot_fork.core.select import SELECTION_CODES, candidate_mask, select_fork
+from lerobot_fork.core.signals import fork_signals, valid_length
+from lerobot_fork.errors import ForkError
+
+
+@dataclass(frozen=True, eq=False)
+class PairFork:
+    """The mined fork of one pair. Signal arrays cover the valid success indices 0 .. n-1."""
+
+    pair_id: object
+    ts: int  # success length
+    tf: int  # failure length
+    tau_s: int  # fork index in the success
+    tau_f: int  # fork index in the failure, = jmap[tau_s]
+    keep_len: int  # frames of the failure kept: min(tf, max(min_prefix, tau_f))
+    fallback: bool  # the gated candidate set was empty and the score argmax was used
+    jmap: np.ndarray  # [ts] int64 aligned failure index of each success index
+    d_o: np.ndarray  # [n] current-state distance
+    d_a: np.ndarray  # [n] action-chunk distance
+    d_plus: np.ndarray  # [n] future-state distance
+    score_raw: np.ndarray  # [n] eq. (1)
+    score: np.ndarray  # [n] smoothed score
+    candidates: np.ndarray  # [n] bool, passes every gate
+
+    @property
+    def diverged(self) -> bool:
+        """False when the score is 0 everywhere (identical attempts, or no action divergence)."""
+        return bool(self.score.max() > 0)
+
+    @property
+    def fork_time(self) -> float:
+        """Fork position in the failure as a fraction of its length."""
+        return self.tau_f / self.tf
+
+
+@numba.njit(cache=True)
+def _mine_one(os_, as_, of_, af_, jmap, chunk, future, width, qs, qo, qp, rule, use_a, use_s, use_f):
+    n = valid_length(jmap, os_.shape[0], of_.shape[0], chunk, future)
+    d_o, d_a, d_p = fork_signals(os_, as_, of_, af_, jmap, n, chunk, future)
+    raw = fork_score(d_o, d_a, d_p, use_a, use_s, use_f)
+    sm = smooth(raw, width)
+    mask = candidate_mask(sm, d_o, d_p, qs, qo, qp)
+    if n == 0:
+        return n, d_o, d_a, d_p, raw, sm, mask, -1, False
+    idx, fallback = select_fork(sm, mask, rule)
+    return n, d_o, d_a, d_p, raw, sm, mask, idx, fallback
+
+
+@numba.njit(cache=True)
+def _time_map_nb(ts, tf):
+    out = np.empty(ts, np.int64)
+    slope = (tf - 1) / (ts - 1) if ts > 1 else 0.0
+    for i in range(ts):
+        out[i] = int(np.rint(i * slope))
+    return out
+
+
+@numba.njit(cache=True)
+def _mine_batch(obs_s, act_s, obs_f, act_f, off_s, off_f, use_dtw, radius, chunk, future, width,
+                qs, qo, qp, rule, use_a, use_s, use_f,
+                jmaps, d_o, d_a, d_p, raw, sm, mask, n_out, idx_out, fb_out):
+    for k in range(off_s.shape[0] - 1):
+        a, b, c, d = off_s[k], off_s[k + 1], off_f[k], off_f[k + 1]
+        os_, of_ = obs_s[a:b], obs_f[c:d]
+        jm = dtw_map_nb(os_, of_, radius) if use_dtw else _time_map_nb(b - a, d - c)
+        jmaps[a:b] = jm
+        n, x0, x1, x2, x3, x4, x5, idx, fb = _mine_one(os_, act_s[a:b], of_, act_f[c:d], jm, chunk, future,
+                                                        width, qs, qo, qp, rule, use_a, use_s, use_f)
+        d_o[a:a + n] = x0
+        d_a[a:a + n] = x1
+        d_p[a:a + n] = x2
+        raw[a:a + n] = x3
+        sm[a:a + n] = x4
+        mask[a:a + n] = x5
+        n_out[k] = n
+        idx_out[k] = idx
+        fb_out[k] = fb
+
+
+def _q(value):
+    return -1.0 if value is None else float(value)
+
+
+@dataclass(frozen=True, eq=False)
+class BatchForks(Sequence):
+    """Forks of many pairs; per-pair scalars as arrays, `forks[k]` a PairFork (views, no copy)."""
+
+    pair_ids: list
+    config: MinerConfig
+    ts: np.ndarray  # [P]
+    tf: np.ndarray  # [P]
+    tau_s: np.ndarray  # [P]
+    tau_f: np.ndarray  # [P]
+    keep_len: np.ndarray  # [P]
+    fallback: np.ndarray  # [P] bool
+    n_valid: np.ndarray  # [P]
+    offsets: np.ndarray  # [P+1] into the flat arrays below (success frames)
+    flat: dict  # name -> [sum Ts] arrays: jmap, d_o, d_a, d_plus, score_raw, score, candidates
+
+    def __len__(self):
+        return len(self.pair_ids)
+
+    def __getitem__(self, k):
+        if not isinstance(k, (int, np.integer)):
+            raise TypeError("BatchForks indices are integers")
+        if k < 0:
+            k += len(self)
+        a, n = self.offsets[k], self.n_valid[k]
+        sig = {name: self.flat[name][a:a + n] for name in ("d_o", "d_a", "d_plus", "score_raw", "score", "candidates")}
+        return PairFork(
+            pair_id=self.pair_ids[k], ts=int(self.ts[k]), tf=int(self.tf[k]), tau_s=int(self.tau_s[k]),
+            tau_f=int(self.tau_f[k]), keep_len=int(self.keep_len[k]), fallback=bool(self.fallback[k]),
+            jmap=self.flat["jmap"][a:self.offsets[k + 1]], **sig,
+        )
+
+
+def _as_2d(x, name, pair_id):
+    arr = np.asarray(x, dtype=np.float64)
+    if arr.ndim == 1:
+        arr = arr[:, None]
+    if arr.ndim != 2:
+        raise ForkError(f"pair {pair_id}: {name} must be [T, D], got shape {np.shape(x)}", key=name)
+    return arr
+
+
+def _check_pairs(pairs, pair_ids, config):
+    """Validate shapes, lengths and finiteness of every pair; errors name the pair and the array."""
+    names = ("obs_s", "act_s", "obs_f", "act_f")
+    arrays = [[_as_2d(x, names[r], pid) for r, x in enumerate(p)] for p, pid in zip(pairs, pair_ids)]
+    if not arrays:
+        raise ForkError("no pairs to mine")
+    dim, adim = arrays[0][0].shape[1], arrays[0][1].shape[1]
+    for (os_, as_, of_, af_), pid in zip(arrays, pair_ids):
+        if os_.shape[1] != dim or of_.shape[1] != dim or as_.shape[1] != adim or af_.shape[1] != adim:
+            raise ForkError(f"pair {pid}: observation/action dimensions differ from the first pair "
+                            f"(obs {os_.shape[1]}/{of_.shape[1]} vs {dim}, action {as_.shape[1]}/{af_.shape[1]} vs {adim})")
+        if len(os_) != len(as_) or len(of_) != len(af_):
+            raise ForkError(f"pair {pid}: observation and action lengths differ "
+                            f"(success {len(os_)}/{len(as_)}, failure {len(of_)}/{len(af_)})")
+        for role, t in (("success", len(os_)), ("failure", len(of_))):
+            if t < config.min_length:
+                raise ForkError(f"pair {pid}: the {role} has {t} frames; the miner needs at least "
+                                f"chunk + future = {config.min_length}")
+    return arrays
+
+
+def _check_finite(flat, offsets, pair_ids, name):
+    bad = ~np.isfinite(flat).all(axis=1)
+    if bad.any():
+        frame = int(np.argmax(bad))
+        k = int(np.searchsorted(offsets, frame, side="right") - 1)
+        raise ForkError(f"pair {pair_ids[k]}: {name} holds NaN or inf at frame {frame - offsets[k]}", key=name)
+
+
+def mine_pairs(pairs: Sequence, config: MinerConfig = MinerConfig(), pair_ids: Sequence | None = None) -> BatchForks:
+    """Mine every pair (obs_s [Ts, D], act_s [Ts, A], obs_f [Tf, D], act_f [Tf, A]) in one compiled loop.
+
+    >>> rng = np.random.default_rng(0)
+    >>> obs = rng.normal(size=(60, 3)).cumsum(0); act = np.zeros((60, 2))
+    >>> act_f = act.copy(); act_f[30:] = 1.0  # the failure acts differently from frame 30
+    >>> obs_f = obs.copy(); obs_f[31:] += np.arange(1, 30)[:, None]
+    >>> mine_pairs([(obs, act, obs_f, act_f)])[0].tau_f in range(25, 33)
+    True
+    """
+    pair_ids = list(range(len(pairs))) if pair_ids is None else list(pair_ids)
+    if len(pair_ids) != len(pairs):
+        raise ForkError(f"{len(pairs)} pairs but {len(pair_ids)} pair ids")
+    arrays = _check_pairs(pairs, pair_ids, config)
+    ts = np.array([len(a[0]) for a in arrays], np.int64)
+    tf = np.array([len(a[2]) for a in arrays], np.int64)
+    off_s = np.concatenate([[0], np.cumsum(ts)])
+    off_f = np.concatenate([[0], np.cumsum(tf)])
+    flat_in = [np.ascontiguousarray(np.concatenate([a[r] for a in arrays])) for r in range(4)]
+    for r, name in enumerate(("obs_s", "act_s", "obs_f", "act_f")):
+        _check_finite(flat_in[r], off_s if r < 2 else off_f, pair_ids, name)
+
+    total, npairs = int(off_s[-1]), len(arrays)
+    jmaps = np.zeros(total, np.int64)
+    sig = [np.zeros(total) for _ in range(5)]
+    mask = np.zeros(total, np.bool_)
+    n_valid = np.zeros(npairs, np.int64)
+    idx = np.zeros(npairs, np.int64)
+    fallback = np.zeros(npairs, np.bool_)
+    _mine_batch(*flat_in, off_s, off_f, config.align == "dtw", config.dtw_radius, config.chunk, config.future,
+                config.smooth_width, _q(config.score_quantile), _q(config.state_quantile),
+                _q(config.future_quantile), SELECTION_CODES[config.selection], config.use_action,
+                config.use_state, config.use_future, jmaps, *sig, mask, n_valid, idx, fallback)
+    if (n_valid == 0).any():
+        k = int(np.argmax(n_valid == 0))
+        raise ForkError(f"pair {pair_ids[k]}: no aligned index leaves room for the action chunk and the "
+                        f"future offset (alignment {config.align})")
+    tau_f = jmaps[off_s[:-1] + idx]
+    keep = np.minimum(tf, np.maximum(config.min_prefix, tau_f))
+    flat = dict(zip(("d_o", "d_a", "d_plus", "score_raw", "score"), sig), candidates=mask, jmap=jmaps)
+    return BatchForks(pair_ids, config, ts, tf, idx, tau_f, keep, fallback, n_valid, off_s, flat)
+
+
+def mine_pair(obs_s, act_s, obs_f, act_f, config: MinerConfig = MinerConfig(), pair_id=None) -> PairFork:
+    """Mine the fork of one pair (see `mine_pairs`)."""
+    return mine_pairs([(obs_s, act_s, obs_f, act_f)], config, [0 if pair_id is None else pair_id])[0]

@@ -1,0 +1,152 @@
+"""Curation rules (paper Sec. III-D, Appendix D and Table VII): pairs and mined forks in, per episode the number
+of frames kept (0 = dropped) and a multiplicity (copies in the curated set) out. Successes are kept whole
+(multiplicity 1) by every rule except that bc_success_equal_transitions duplicates some of them."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from lerobot_fork.errors import ForkError
+
+
+@dataclass(frozen=True)
+class FailureFork:
+    """One train pair as the rules see it."""
+
+    pair_id: object
+    success: object  # episode id
+    failure: object  # episode id
+    success_len: int
+    failure_len: int
+    keep_len: int  # CoP-prefix length: min(failure_len, max(min_prefix, tau_f))
+
+
+@dataclass(frozen=True)
+class Curation:
+    rule: str
+    episodes: tuple  # [E] episode ids
+    keep: np.ndarray  # [E] frames kept from the start of each episode (0 = dropped)
+    multiplicity: np.ndarray  # [E] copies (0 when dropped)
+
+    def as_dict(self) -> dict:
+        return {e: (int(k), int(m)) for e, k, m in zip(self.episodes, self.keep, self.multiplicity)}
+
+    @property
+    def transitions(self) -> int:
+        return int((self.keep * self.multiplicity).sum())
+
+
+def _build(rule, pairs, failure_keep, success_mult=None):
+    eps = tuple(p.success for p in pairs) + tuple(p.failure for p in pairs)
+    s_keep = np.array([p.success_len for p in pairs], np.int64)
+    f_keep = np.asarray(failure_keep, np.int64)
+    keep = np.concatenate([s_keep, f_keep])
+    s_mult = np.ones(len(pairs), np.int64) if success_mult is None else np.asarray(success_mult, np.int64)
+    mult = np.concatenate([s_mult, (f_keep > 0).astype(np.int64)])
+    return Curation(rule, eps, keep, mult)
+
+
+def _lengths(pairs):
+    return np.array([p.failure_len for p in pairs], np.int64), np.array([p.keep_len for p in pairs], np.int64)
+
+
+def cop_prefix(pairs, **_):
+    return _build("cop_prefix", pairs, _lengths(pairs)[1])
+
+
+def bc_all(pairs, **_):
+    return _build("bc_all", pairs, _lengths(pairs)[0])
+
+
+def bc_success(pairs, **_):
+    return _build("bc_success", pairs, np.zeros(len(pairs), np.int64))
+
+
+def bc_success_equal_transitions(pairs, seed=0, **_):
+    """Successes only, some duplicated so the transitions match CoP-prefix's budget to within one episode:
+    extra copies are added in a seeded order, cycling, while the next one still fits the budget."""
+    s_len = np.array([p.success_len for p in pairs], np.int64)
+    budget = int(s_len.sum() + _lengths(pairs)[1].sum())
+    mult = np.ones(len(pairs), np.int64)
+    total = int(s_len.sum())
+    order = np.random.default_rng(seed).permutation(len(pairs))
+    k = 0
+    while len(pairs) and total + s_len[order[k % len(pairs)]] <= budget:
+        mult[order[k % len(pairs)]] += 1
+        total += int(s_len[order[k % len(pairs)]])
+        k += 1
+    return _build("bc_success_equal_transitions", pairs, np.zeros(len(pairs), np.int64), mult)
+
+
+def midpoint_prefix(pairs, min_prefix=12, **_):
+    """Failures cut at their midpoint, max(min_prefix, T_f // 2), clipped to T_f."""
+    tf, _ = _lengths(pairs)
+    return _build("midpoint_prefix", pairs, np.minimum(tf, np.maximum(min_prefix, tf // 2)))
+
+
+def shuffled_prefix(pairs, seed=0, **_):
+    """CoP's prefix lengths permuted across failures (seeded). A length longer than the failure it lands on
+    is swapped with another position where both fit; only when no such swap exists is it clipped."""
+    tf, keep = _lengths(pairs)
+    rng = np.random.default_rng(seed)
+    out = keep[rng.permutation(len(keep))]
+    for i in range(len(out)):
+        if out[i] <= tf[i]:
+            continue
+        for j in rng.permutation(len(out)):
+            if out[j] <= tf[i] and out[i] <= tf[j]:
+                out[i], out[j] = out[j], out[i]
+                break
+    return _build("shuffled_prefix", pairs, np.minimum(out, tf))
+
+
+def global_median_prefix(pairs, **_):
+    """One split-level cutoff: the median CoP prefix length (rounded), clipped to each failure."""
+    tf, keep = _lengths(pairs)
+    cut = int(np.rint(np.median(keep))) if len(keep) else 0
+    return _build("global_median_prefix", pairs, np.minimum(tf, cut))
+
+
+def mismatched_fork_prefix(pairs, **_):
+    """Prefix lengths shifted by one pair (in pair order, cyclic), clipped to each failure."""
+    tf, keep = _lengths(pairs)
+    return _build("mismatched_fork_prefix", pairs, np.minimum(tf, np.roll(keep, 1)))
+
+
+def late_k(pairs, k=16, **_):
+    """CoP prefix extended k frames past the fork, clipped to the failure length."""
+    tf, keep = _lengths(pairs)
+    return _build(f"late+{k}", pairs, np.minimum(tf, keep + k))
+
+
+RULES: dict[str, Callable] = {
+    "cop_prefix": cop_prefix,
+    "bc_all": bc_all,
+    "bc_success": bc_success,
+    "bc_success_equal_transitions": bc_success_equal_transitions,
+    "midpoint_prefix": midpoint_prefix,
+    "shuffled_prefix": shuffled_prefix,
+    "global_median_prefix": global_median_prefix,
+    "mismatched_fork_prefix": mismatched_fork_prefix,
+    "late_k": late_k,
+}
+
+
+def apply_rule(rule: str, pairs: Sequence[FailureFork], *, seed: int = 0, min_prefix: int = 12, k: int = 16) -> Curation:
+    """Apply a named rule. 'late+16' is accepted for late_k with k=16.
+
+    >>> p = [FailureFork(0, "s0", "f0", 100, 80, 30)]
+    >>> apply_rule("late+16", p).as_dict()
+    {'s0': (100, 1), 'f0': (46, 1)}
+    """
+    if rule.startswith("late+"):
+        rule, k = "late_k", int(rule[5:])
+    if rule not in RULES:
+        raise ForkError(f"unknown rule {rule!r}; known: {', '.join(RULES)} (or late+K)")
+    for p in pairs:
+        if not 0 <= p.keep_len <= p.failure_len:
+            raise ForkError(f"pair {p.pair_id}: keep_len {p.keep_len} outside [0, {p.failure_len}]")
+    return RULES[rule](list(pairs), seed=seed, min_prefix=min_prefix, k=k)
