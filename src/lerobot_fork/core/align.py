@@ -2,13 +2,19 @@
 
 time: j(i) = round(i (Tf - 1) / (Ts - 1)).
 dtw:  banded dynamic time warping over observations z-scored per pair (each dimension by the mean and std of
-      both attempts' frames pooled; a constant dimension contributes 0), squared Euclidean local cost, steps
-      (1,0) (0,1) (1,1). The Sakoe-Chiba band of `radius` is centred on the normalized-time diagonal
+      both attempts' frames pooled; a constant dimension contributes 0), squared Euclidean local cost.
+      Step pattern `symmetric` (default): steps (1,1) (1,0) (0,1). With it, a failure that drifts away after
+      its fork can be matched to a long run of failure frames at one success frame, so the map may jump by
+      tens of frames right at the fork. `slope2`: steps (1,1) (1,2) (2,1), the cell passed over counted, so
+      the local slope stays in [1/2, 2] (no jumps; on planted synthetic pairs it is not more accurate, since
+      the path then follows the drift at slope 2). When the lengths differ by more than 2x (no slope2 path),
+      `symmetric` is used. The Sakoe-Chiba band of `radius` is centred on the normalized-time diagonal
       c(i) = i (Tf-1)/(Ts-1), not on i = j, so a path exists whatever |Ts - Tf| is (a plain band around i = j
       has none once |Ts - Tf| > radius; tslearn and dtaidistance widen it by |Ts - Tf| instead). The band is
       at least as wide as the diagonal's slope, so consecutive rows always overlap. The path is turned into a
-      map by taking, for each success index, the rounded mean of the failure indices it is matched to, then a
-      running maximum (monotonized).
+      map by taking, for each success index, the first (smallest) failure index it is matched to, then a running
+      maximum (monotonized; the first matches of a DTW path are already non-decreasing). So j(0) = 0, and a
+      success frame matched to a run of slower failure frames maps to where the failure reaches it.
 """
 
 from __future__ import annotations
@@ -49,8 +55,7 @@ def band_halfwidth(ts, tf, radius):
 
 
 @numba.njit(cache=True)
-def _dtw_band_map(x, y, halfwidth):  # x [Ts, D], y [Tf, D] -> [Ts] int64
-    ts, tf, dim = x.shape[0], y.shape[0], x.shape[1]
+def _band(ts, tf, halfwidth):
     slope = (tf - 1) / (ts - 1) if ts > 1 else 0.0
     lo = np.empty(ts, np.int64)
     hi = np.empty(ts, np.int64)
@@ -60,72 +65,95 @@ def _dtw_band_map(x, y, halfwidth):  # x [Ts, D], y [Tf, D] -> [Ts] int64
         hi[i] = min(tf - 1, int(math.floor(c + halfwidth)))
     lo[0] = 0
     hi[ts - 1] = tf - 1
-    width = 2 * halfwidth + 2
+    return lo, hi
+
+
+@numba.njit(cache=True)
+def _dtw_band_map(x, y, halfwidth, slope2):  # x [Ts, D], y [Tf, D] -> [Ts] int64, or [0] if no path
+    """Banded DTW. Steps (1,1) (1,0) (0,1), or with slope2 (1,1) (1,2) (2,1) counting the cell passed over,
+    which keeps the local slope of the path within [1/2, 2]."""
+    ts, tf, dim = x.shape[0], y.shape[0], x.shape[1]
+    lo, hi = _band(ts, tf, halfwidth)
     inf = np.inf
-    acc = np.full((ts, width), inf)  # acc[i, j - lo[i]]
-    move = np.zeros((ts, width), np.int8)  # 0 diag, 1 up (i-1, j), 2 left (i, j-1)
+    cost = np.full((ts, tf), inf)
     for i in range(ts):
         for j in range(lo[i], hi[i] + 1):
             d = 0.0
             for k in range(dim):
                 t = x[i, k] - y[j, k]
                 d += t * t
+            cost[i, j] = d
+    acc = np.full((ts, tf), inf)
+    move = np.zeros((ts, tf), np.int8)  # 0 (1,1); 1 (1,0); 2 (0,1); 3 (1,2); 4 (2,1)
+    acc[0, 0] = cost[0, 0]
+    for i in range(ts):
+        for j in range(lo[i], hi[i] + 1):
             if i == 0 and j == 0:
-                acc[0, 0] = d
                 continue
             best, arg = inf, 0
-            if i > 0 and lo[i - 1] <= j - 1 <= hi[i - 1]:
-                v = acc[i - 1, j - 1 - lo[i - 1]]
-                if v < best:
-                    best, arg = v, 0
-            if i > 0 and lo[i - 1] <= j <= hi[i - 1]:
-                v = acc[i - 1, j - lo[i - 1]]
-                if v < best:
-                    best, arg = v, 1
-            if j > lo[i]:
-                v = acc[i, j - 1 - lo[i]]
-                if v < best:
-                    best, arg = v, 2
-            acc[i, j - lo[i]] = best + d
-            move[i, j - lo[i]] = arg
-    # backtrack, accumulating the matched failure indices per success row
-    jsum = np.zeros(ts)
-    jcnt = np.zeros(ts)
+            if i > 0 and j > 0 and acc[i - 1, j - 1] < best:
+                best, arg = acc[i - 1, j - 1], 0
+            if slope2:
+                if i > 0 and j > 1 and acc[i - 1, j - 2] + cost[i, j - 1] < best:
+                    best, arg = acc[i - 1, j - 2] + cost[i, j - 1], 3
+                if i > 1 and j > 0 and acc[i - 2, j - 1] + cost[i - 1, j] < best:
+                    best, arg = acc[i - 2, j - 1] + cost[i - 1, j], 4
+            else:
+                if i > 0 and acc[i - 1, j] < best:
+                    best, arg = acc[i - 1, j], 1
+                if j > 0 and acc[i, j - 1] < best:
+                    best, arg = acc[i, j - 1], 2
+            acc[i, j] = best + cost[i, j]
+            move[i, j] = arg
+    if not acc[ts - 1, tf - 1] < inf:
+        return np.zeros(0, np.int64)
+    # backtrack; visiting j in decreasing order, the last one seen in a row is its first match
+    first = np.empty(ts, np.int64)
     i, j = ts - 1, tf - 1
     while True:
-        jsum[i] += j
-        jcnt[i] += 1
+        first[i] = j
         if i == 0 and j == 0:
             break
-        m = move[i, j - lo[i]]
+        m = move[i, j]
         if m == 0:
-            i -= 1
-            j -= 1
+            i, j = i - 1, j - 1
         elif m == 1:
             i -= 1
-        else:
+        elif m == 2:
             j -= 1
+        elif m == 3:
+            first[i] = j - 1
+            i, j = i - 1, j - 2
+        else:
+            first[i - 1] = j
+            i, j = i - 2, j - 1
     out = np.empty(ts, np.int64)
     run = 0
     for i in range(ts):
-        v = int(np.rint(jsum[i] / jcnt[i]))
-        run = max(run, v)
+        run = max(run, first[i])
         out[i] = run
     return out
 
 
 @numba.njit(cache=True)
-def dtw_map_nb(obs_s, obs_f, radius):
+def dtw_map_nb(obs_s, obs_f, radius, slope2):
     xs, xf = zscore_pair(obs_s, obs_f)
-    return _dtw_band_map(xs, xf, band_halfwidth(xs.shape[0], xf.shape[0], radius))
+    hw = band_halfwidth(xs.shape[0], xf.shape[0], radius)
+    if slope2:
+        out = _dtw_band_map(xs, xf, hw, True)
+        if out.shape[0] == xs.shape[0]:
+            return out
+    return _dtw_band_map(xs, xf, hw, False)
 
 
-def dtw_map(obs_s: np.ndarray, obs_f: np.ndarray, radius: int = 25) -> np.ndarray:
+def dtw_map(obs_s: np.ndarray, obs_f: np.ndarray, radius: int = 25, step: str = "symmetric") -> np.ndarray:
     """[Ts] int64 monotone map from banded DTW over z-scored observations (see module doc)."""
-    return dtw_map_nb(np.ascontiguousarray(obs_s, np.float64), np.ascontiguousarray(obs_f, np.float64), int(radius))
+    return dtw_map_nb(np.ascontiguousarray(obs_s, np.float64), np.ascontiguousarray(obs_f, np.float64),
+                      int(radius), step == "slope2")
 
 
-def align(obs_s: np.ndarray, obs_f: np.ndarray, kind: str = "time", radius: int = 25) -> np.ndarray:
+def align(obs_s: np.ndarray, obs_f: np.ndarray, kind: str = "time", radius: int = 25,
+          step: str = "symmetric") -> np.ndarray:
     if kind == "time":
         return time_map(len(obs_s), len(obs_f))
-    return dtw_map(obs_s, obs_f, radius)
+    return dtw_map(obs_s, obs_f, radius, step)

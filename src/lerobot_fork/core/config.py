@@ -12,6 +12,7 @@ from lerobot_fork.errors import ForkError
 
 ALIGNMENTS = ("time", "dtw")
 SELECTIONS = ("earliest", "argmax_candidate", "argmax")
+DTW_STEPS = ("slope2", "symmetric")
 
 
 @dataclass(frozen=True)
@@ -26,6 +27,7 @@ class MinerConfig:
     selection: str = "earliest"  # earliest candidate | argmax_candidate (best candidate) | argmax (ignore gates)
     align: str = "time"  # time: j(i) = round(i (Tf-1)/(Ts-1)); dtw: banded DTW on z-scored observations
     dtw_radius: int = 25  # Sakoe-Chiba radius, around the normalized-time diagonal
+    dtw_step: str = "symmetric"  # symmetric: steps (1,1) (1,0) (0,1); slope2: (1,1) (1,2) (2,1) (align.py)
     use_action: bool = True  # score factor d_a
     use_state: bool = True  # score factor exp(-d_o / sigma_o) (the "current-state gate")
     use_future: bool = True  # score factor sigmoid((d_+ - m_+) / mad_+)
@@ -41,6 +43,8 @@ class MinerConfig:
             raise ForkError(f"align must be one of {ALIGNMENTS}, got {self.align!r}")
         if self.selection not in SELECTIONS:
             raise ForkError(f"selection must be one of {SELECTIONS}, got {self.selection!r}")
+        if self.dtw_step not in DTW_STEPS:
+            raise ForkError(f"dtw_step must be one of {DTW_STEPS}, got {self.dtw_step!r}")
         if self.dtw_radius < 0:
             raise ForkError(f"dtw_radius must be >= 0, got {self.dtw_radius}")
         if not (self.use_action or self.use_state or self.use_future):

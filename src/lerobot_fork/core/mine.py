@@ -69,13 +69,13 @@ def _time_map_nb(ts, tf):
 
 
 @numba.njit(cache=True)
-def _mine_batch(obs_s, act_s, obs_f, act_f, off_s, off_f, use_dtw, radius, chunk, future, width,
+def _mine_batch(obs_s, act_s, obs_f, act_f, off_s, off_f, use_dtw, radius, slope2, chunk, future, width,
                 qs, qo, qp, rule, use_a, use_s, use_f,
                 jmaps, d_o, d_a, d_p, raw, sm, mask, n_out, idx_out, fb_out):
     for k in range(off_s.shape[0] - 1):
         a, b, c, d = off_s[k], off_s[k + 1], off_f[k], off_f[k + 1]
         os_, of_ = obs_s[a:b], obs_f[c:d]
-        jm = dtw_map_nb(os_, of_, radius) if use_dtw else _time_map_nb(b - a, d - c)
+        jm = dtw_map_nb(os_, of_, radius, slope2) if use_dtw else _time_map_nb(b - a, d - c)
         jmaps[a:b] = jm
         n, x0, x1, x2, x3, x4, x5, idx, fb = _mine_one(os_, act_s[a:b], of_, act_f[c:d], jm, chunk, future,
                                                         width, qs, qo, qp, rule, use_a, use_s, use_f)
@@ -194,7 +194,7 @@ def mine_pairs(pairs: Sequence, config: MinerConfig = MinerConfig(), pair_ids: S
     n_valid = np.zeros(npairs, np.int64)
     idx = np.zeros(npairs, np.int64)
     fallback = np.zeros(npairs, np.bool_)
-    _mine_batch(*flat_in, off_s, off_f, config.align == "dtw", config.dtw_radius, config.chunk, config.future,
+    _mine_batch(*flat_in, off_s, off_f, config.align == "dtw", config.dtw_radius, config.dtw_step == "slope2", config.chunk, config.future,
                 config.smooth_width, _q(config.score_quantile), _q(config.state_quantile),
                 _q(config.future_quantile), SELECTION_CODES[config.selection], config.use_action,
                 config.use_state, config.use_future, jmaps, *sig, mask, n_valid, idx, fallback)

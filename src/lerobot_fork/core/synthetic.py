@@ -1,0 +1,39 @@
+"""Synthetic success/failure pairs with a divergence planted at a known step (tests, benchmarks, demos)."""
+
+import numpy as np
+
+def planted_pair(rng, ts=120, fork=60, tf=None, dim=6, adim=3, noise=0.01, warp=0.0, jump=1.0):
+    """A success and a failure that follow one smooth path until `fork` (in success time), then the failure
+    acts differently (a constant action offset) and its state drifts away along that action.
+
+    tf: failure length. The failure runs the shared path on its own clock u_f = linspace(0, 1, tf) ** (1 + warp)
+    and forks where it reaches the success's progress at `fork`.
+    Returns obs_s [ts, dim], act_s [ts, adim], obs_f [tf, dim], act_f [tf, adim], true fork index in the failure.
+    """
+    tf = ts if tf is None else tf
+    basis = rng.normal(size=(4, dim))
+    adir = rng.normal(size=(4, adim))
+
+    def path(u):  # u in [0, 1], smooth
+        feats = np.stack([np.sin(3 * u), np.cos(2 * u), u, u ** 2], -1)
+        return feats @ basis, feats @ adir
+
+    us = np.linspace(0, 1, ts)
+    obs_s, act_s = path(us)
+    u_fork = us[fork]
+    # failure clock: same progress map, optionally warped (faster or slower), reaching u_fork at f_fork
+    uf = np.linspace(0, 1, tf) ** (1.0 + warp)
+    f_fork = int(np.searchsorted(uf, u_fork))
+    obs_f, act_f = path(uf)
+    off = rng.normal(size=adim)
+    off = jump * off / np.linalg.norm(off)
+    odir = rng.normal(size=dim)
+    odir /= np.linalg.norm(odir)
+    steps = np.arange(tf) - f_fork
+    act_f[f_fork:] += off
+    obs_f[f_fork + 1:] += 0.05 * jump * steps[f_fork + 1:, None] * odir
+    obs_s = obs_s + noise * rng.normal(size=obs_s.shape)
+    obs_f = obs_f + noise * rng.normal(size=obs_f.shape)
+    act_s = act_s + noise * rng.normal(size=act_s.shape)
+    act_f = act_f + noise * rng.normal(size=act_f.shape)
+    return obs_s, act_s, obs_f, act_f, f_fork

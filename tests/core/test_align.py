@@ -1,0 +1,47 @@
+import numpy as np
+import pytest
+
+from lerobot_fork.core.align import dtw_map, time_map
+
+
+def test_time_map_matches_formula():
+    for ts, tf in [(10, 10), (10, 20), (20, 7), (2, 5), (1, 3)]:
+        jm = time_map(ts, tf)
+        want = [round(i * (tf - 1) / (ts - 1)) if ts > 1 else 0 for i in range(ts)]
+        assert jm.tolist() == want
+        assert jm[0] == 0 and jm[-1] == (tf - 1 if ts > 1 else 0)
+
+
+def test_dtw_identical_is_identity():
+    x = np.random.default_rng(0).normal(size=(40, 3)).cumsum(0)
+    assert dtw_map(x, x, 25).tolist() == list(range(40))
+
+
+def test_dtw_recovers_a_time_warp():
+    t = np.linspace(0, 1, 80)
+    xs = np.stack([np.sin(4 * t), t], 1)
+    warp = t ** 1.5  # failure runs the same path faster at first
+    tf_grid = np.linspace(0, 1, 80)
+    xf = np.stack([np.sin(4 * warp), warp], 1)
+    jm = dtw_map(xs, xf, 25)
+    # success time t_i is reached in the failure where warp(u) = t_i, u = t_i ** (2/3)
+    want = np.rint(np.interp(t ** (2 / 3), tf_grid, np.arange(80)))
+    assert np.abs(jm - want).max() <= 2
+    assert (np.diff(jm) >= 0).all()
+
+
+@pytest.mark.parametrize("ts,tf", [(150, 60), (60, 150), (30, 300)])
+def test_dtw_unequal_lengths_beyond_radius(ts, tf):
+    rng = np.random.default_rng(1)
+    xs, xf = rng.normal(size=(ts, 4)), rng.normal(size=(tf, 4))
+    jm = dtw_map(xs, xf, 5)
+    assert len(jm) == ts and jm[0] == 0 and jm[-1] <= tf - 1
+    assert (np.diff(jm) >= 0).all() and jm.max() < tf
+
+
+def test_dtw_constant_offset_and_constant_dimension_keep_identity():
+    x = np.random.default_rng(2).normal(size=(30, 2)).cumsum(0)
+    xs = np.concatenate([x, np.zeros((30, 1))], 1)
+    xf = np.concatenate([x, np.full((30, 1), 7.0)], 1)  # a constant offset costs every cell alike
+    xs, xf = np.concatenate([xs, np.ones((30, 1))], 1), np.concatenate([xf, np.ones((30, 1))], 1)
+    assert dtw_map(xs, xf, 25).tolist() == list(range(30))

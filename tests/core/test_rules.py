@@ -1,0 +1,71 @@
+from collections import Counter
+
+import numpy as np
+import pytest
+
+from lerobot_fork.core import FailureFork, apply_rule
+from lerobot_fork.errors import ForkError
+
+
+def _pairs(n=12, seed=0):
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(n):
+        ls, lf = int(rng.integers(100, 150)), int(rng.integers(60, 100))
+        out.append(FailureFork(k, f"s{k}", f"f{k}", ls, lf, int(rng.integers(12, lf))))
+    return out
+
+
+def _fail_keep(cur):
+    d = cur.as_dict()
+    return np.array([d[f"f{k}"][0] for k in range(len(d) // 2)])
+
+
+def test_cop_all_success():
+    p = _pairs()
+    cop, full, succ = apply_rule("cop_prefix", p), apply_rule("bc_all", p), apply_rule("bc_success", p)
+    assert _fail_keep(cop).tolist() == [q.keep_len for q in p]
+    assert _fail_keep(full).tolist() == [q.failure_len for q in p]
+    assert _fail_keep(succ).tolist() == [0] * len(p)
+    for cur in (cop, full, succ):
+        d = cur.as_dict()
+        assert all(d[q.success] == (q.success_len, 1) for q in p)
+    assert succ.as_dict()["f0"] == (0, 0)
+
+
+def test_shuffled_keeps_the_multiset_of_lengths():
+    p = _pairs(30)
+    for seed in range(5):
+        shuf = _fail_keep(apply_rule("shuffled_prefix", p, seed=seed))
+        assert Counter(shuf.tolist()) == Counter(q.keep_len for q in p)
+        assert all(k <= q.failure_len for k, q in zip(shuf, p))
+    assert not np.array_equal(_fail_keep(apply_rule("shuffled_prefix", p, seed=0)), [q.keep_len for q in p])
+
+
+def test_equal_transitions_matches_budget_within_one_episode():
+    p = _pairs(20)
+    cop = apply_rule("cop_prefix", p)
+    eq = apply_rule("bc_success_equal_transitions", p, seed=1)
+    longest = max(q.success_len for q in p)
+    assert 0 <= cop.transitions - eq.transitions < longest
+    assert _fail_keep(eq).sum() == 0 and eq.multiplicity[: len(p)].max() >= 2
+
+
+def test_late_k_midpoint_global_median_mismatched():
+    p = _pairs()
+    late = _fail_keep(apply_rule("late+16", p))
+    assert late.tolist() == [min(q.failure_len, q.keep_len + 16) for q in p]
+    assert _fail_keep(apply_rule("late_k", p, k=3)).tolist() == [min(q.failure_len, q.keep_len + 3) for q in p]
+    mid = _fail_keep(apply_rule("midpoint_prefix", p))
+    assert mid.tolist() == [max(12, q.failure_len // 2) for q in p]
+    med = int(np.rint(np.median([q.keep_len for q in p])))
+    assert _fail_keep(apply_rule("global_median_prefix", p)).tolist() == [min(q.failure_len, med) for q in p]
+    mis = _fail_keep(apply_rule("mismatched_fork_prefix", p))
+    assert mis.tolist() == [min(q.failure_len, p[k - 1].keep_len) for k, q in enumerate(p)]
+
+
+def test_unknown_rule_and_bad_keep():
+    with pytest.raises(ForkError, match="unknown rule"):
+        apply_rule("nope", _pairs())
+    with pytest.raises(ForkError, match="keep_len"):
+        apply_rule("cop_prefix", [FailureFork(0, "s", "f", 10, 10, 11)])
