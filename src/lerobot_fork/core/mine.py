@@ -10,8 +10,8 @@ import numpy as np
 
 from lerobot_fork.core.align import dtw_map_nb
 from lerobot_fork.core.config import MinerConfig
-from lerobot_fork.core.score import fork_score, smooth
-from lerobot_fork.core.select import SELECTION_CODES, candidate_mask, select_fork
+from lerobot_fork.core.score import fork_score_scaled, quantile_sorted, smooth
+from lerobot_fork.core.select import SELECTION_CODES, candidate_mask_sorted, select_fork
 from lerobot_fork.core.signals import fork_signals, valid_length
 from lerobot_fork.errors import ForkError
 
@@ -50,11 +50,15 @@ class PairFork:
 def _mine_one(os_, as_, of_, af_, jmap, chunk, future, width, qs, qo, qp, rule, use_a, use_s, use_f):
     n = valid_length(jmap, os_.shape[0], of_.shape[0], chunk, future)
     d_o, d_a, d_p = fork_signals(os_, as_, of_, af_, jmap, n, chunk, future)
-    raw = fork_score(d_o, d_a, d_p, use_a, use_s, use_f)
-    sm = smooth(raw, width)
-    mask = candidate_mask(sm, d_o, d_p, qs, qo, qp)
     if n == 0:
-        return n, d_o, d_a, d_p, raw, sm, mask, -1, False
+        e = np.zeros(0)
+        return n, d_o, d_a, d_p, e, e, np.zeros(0, np.bool_), -1, False
+    so, sp = np.sort(d_o), np.sort(d_p)
+    m = quantile_sorted(sp, 0.5)
+    mad = np.median(np.abs(d_p - m))
+    raw = fork_score_scaled(d_o, d_a, d_p, use_a, use_s, use_f, quantile_sorted(so, 0.5), m, mad)
+    sm = smooth(raw, width)
+    mask = candidate_mask_sorted(sm, d_o, d_p, qs, qo, qp, so, sp)
     idx, fallback = select_fork(sm, mask, rule)
     return n, d_o, d_a, d_p, raw, sm, mask, idx, fallback
 
@@ -158,6 +162,8 @@ def _check_pairs(pairs, pair_ids, config):
 
 
 def _check_finite(flat, offsets, pair_ids, name):
+    if np.isfinite(flat.sum()):  # fast path: a NaN or inf anywhere makes the sum non-finite
+        return
     bad = ~np.isfinite(flat).all(axis=1)
     if bad.any():
         frame = int(np.argmax(bad))
@@ -181,23 +187,46 @@ def mine_pairs(pairs: Sequence, config: MinerConfig = MinerConfig(), pair_ids: S
     arrays = _check_pairs(pairs, pair_ids, config)
     ts = np.array([len(a[0]) for a in arrays], np.int64)
     tf = np.array([len(a[2]) for a in arrays], np.int64)
+    flat = [np.concatenate([a[r] for a in arrays]) for r in range(4)]
+    return mine_packed(*flat, ts, tf, config, pair_ids, checked=True)
+
+
+def mine_packed(obs_s, act_s, obs_f, act_f, len_s, len_f, config: MinerConfig = MinerConfig(),
+                pair_ids: Sequence | None = None, *, checked: bool = False) -> BatchForks:
+    """`mine_pairs` on pairs already packed end to end: obs_s [sum Ts, D], act_s [sum Ts, A],
+    obs_f [sum Tf, D], act_f [sum Tf, A], with len_s [P] and len_f [P] the attempt lengths (no copy)."""
+    ts, tf = np.asarray(len_s, np.int64), np.asarray(len_f, np.int64)
+    pair_ids = list(range(len(ts))) if pair_ids is None else list(pair_ids)
+    flat_in = [np.ascontiguousarray(x, np.float64) for x in (obs_s, act_s, obs_f, act_f)]
+    flat_in = [x[:, None] if x.ndim == 1 else x for x in flat_in]
+    if not checked:
+        if not (len(ts) == len(tf) == len(pair_ids)) or len(ts) == 0:
+            raise ForkError(f"need as many success lengths, failure lengths and pair ids, got {len(ts)}, "
+                            f"{len(tf)}, {len(pair_ids)} (at least one)")
+        if (flat_in[0].shape[0], flat_in[1].shape[0]) != (ts.sum(),) * 2 or \
+                (flat_in[2].shape[0], flat_in[3].shape[0]) != (tf.sum(),) * 2:
+            raise ForkError("packed arrays do not hold sum(len_s) success and sum(len_f) failure frames")
+        short = np.flatnonzero((ts < config.min_length) | (tf < config.min_length))
+        if len(short):
+            k = int(short[0])
+            raise ForkError(f"pair {pair_ids[k]}: {ts[k]} success / {tf[k]} failure frames; the miner needs at "
+                            f"least chunk + future = {config.min_length}")
     off_s = np.concatenate([[0], np.cumsum(ts)])
     off_f = np.concatenate([[0], np.cumsum(tf)])
-    flat_in = [np.ascontiguousarray(np.concatenate([a[r] for a in arrays])) for r in range(4)]
     for r, name in enumerate(("obs_s", "act_s", "obs_f", "act_f")):
         _check_finite(flat_in[r], off_s if r < 2 else off_f, pair_ids, name)
 
-    total, npairs = int(off_s[-1]), len(arrays)
+    total, npairs = int(off_s[-1]), len(ts)
     jmaps = np.zeros(total, np.int64)
     sig = [np.zeros(total) for _ in range(5)]
     mask = np.zeros(total, np.bool_)
     n_valid = np.zeros(npairs, np.int64)
     idx = np.zeros(npairs, np.int64)
     fallback = np.zeros(npairs, np.bool_)
-    _mine_batch(*flat_in, off_s, off_f, config.align == "dtw", config.dtw_radius, config.dtw_step == "slope2", config.chunk, config.future,
-                config.smooth_width, _q(config.score_quantile), _q(config.state_quantile),
-                _q(config.future_quantile), SELECTION_CODES[config.selection], config.use_action,
-                config.use_state, config.use_future, jmaps, *sig, mask, n_valid, idx, fallback)
+    _mine_batch(*flat_in, off_s, off_f, config.align == "dtw", config.dtw_radius, config.dtw_step == "slope2",
+                config.chunk, config.future, config.smooth_width, _q(config.score_quantile),
+                _q(config.state_quantile), _q(config.future_quantile), SELECTION_CODES[config.selection],
+                config.use_action, config.use_state, config.use_future, jmaps, *sig, mask, n_valid, idx, fallback)
     if (n_valid == 0).any():
         k = int(np.argmax(n_valid == 0))
         raise ForkError(f"pair {pair_ids[k]}: no aligned index leaves room for the action chunk and the "

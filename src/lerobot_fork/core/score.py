@@ -28,25 +28,40 @@ def _sigmoid(z):
 
 
 @numba.njit(cache=True)
+def quantile_sorted(a, q):
+    """numpy's default (linear) quantile of an already sorted, non-empty array."""
+    pos = q * (a.shape[0] - 1)
+    lo = int(math.floor(pos))
+    if lo >= a.shape[0] - 1:
+        return a[a.shape[0] - 1]
+    return a[lo] + (a[lo + 1] - a[lo]) * (pos - lo)
+
+
+@numba.njit(cache=True)
 def fork_score(d_o, d_a, d_p, use_action, use_state, use_future):
     """-> raw score [n] from the three signals [n] (eq. 1)."""
+    if d_o.shape[0] == 0:
+        return np.ones(0)
+    m = np.median(d_p)
+    return fork_score_scaled(d_o, d_a, d_p, use_action, use_state, use_future,
+                             np.median(d_o), m, np.median(np.abs(d_p - m)))
+
+
+@numba.njit(cache=True)
+def fork_score_scaled(d_o, d_a, d_p, use_action, use_state, use_future, sigma, m, mad):
+    """eq. (1) with its scales sigma_o, m_+, mad_+ given."""
     n = d_o.shape[0]
     r = np.ones(n)
-    if n == 0:
-        return r
     if use_action:
         for i in range(n):
             r[i] *= d_a[i]
     if use_state:
-        sigma = np.median(d_o)
         for i in range(n):
             if sigma > 0:
                 r[i] *= math.exp(-d_o[i] / sigma)
             elif d_o[i] > 0:
                 r[i] = 0.0
     if use_future:
-        m = np.median(d_p)
-        mad = np.median(np.abs(d_p - m))
         for i in range(n):
             if mad > 0:
                 r[i] *= _sigmoid((d_p[i] - m) / mad)
