@@ -9,6 +9,8 @@ from lerobot_fork.core.config import PRESETS
 from lerobot_fork.core.rules import RULES
 
 NAME = "curate"
+ROBOMIMIC_RULES = ("cop_prefix", "bc_all", "bc_success", "bc_success_equal_transitions", "midpoint_prefix",
+                   "shuffled_prefix", "global_median_prefix", "mismatched_fork_prefix", "late+16")
 HELP = "Mine the forks of a local LeRobotDataset's pairs and write a curated dataset, truncation table and report."
 
 
@@ -44,8 +46,9 @@ def run(args) -> int:
                           max_pair_distance=args.max_pair_distance, on_bad_pair=args.on_bad_pair, space=args.space,
                           encoder=args.encoder, encoder_weights=args.encoder_weights,
                           cameras=tuple(args.cameras) if args.cameras else None, device=args.device)
+    rules = ROBOMIMIC_RULES if args.format == "robomimic" else None
     result = curate(args.repo_id, args.root, args.output_repo_id, args.output_root, config,
-                    overwrite=args.overwrite, report=not args.no_report)
+                    overwrite=args.overwrite, report=not args.no_report, robomimic_rules=rules)
     s = result.summary
     print(f"curated {s['pairs']} pairs ({s['pairing']}), rule {s['rule']}: {s['episodes_out']} episodes, "
           f"{s['frames_out']} frames; kept fraction of failed transitions "
@@ -55,9 +58,6 @@ def run(args) -> int:
         print(f"against true forks: median |err| {fe['median_abs']:.1f}, within 8: {fe['within_8']:.2f}, "
               f"max {fe['max_abs']}")
     print(f"output: {result.output_root}  (report: {result.output_root / 'report'})")
-    if args.format == "robomimic":
-        from lerobot_fork.curation.robomimic_export import export_robomimic
-
-        out = export_robomimic(result.output_root, result.table, overwrite=args.overwrite)
-        print(f"robomimic copy: {out}")
+    if rules:
+        print(f"robomimic copy with filter keys {', '.join(rules)}: {result.output_root / 'robomimic' / 'curated.hdf5'}")
     return 0

@@ -20,7 +20,7 @@ from tqdm import tqdm
 from lerobot_fork import __version__
 from lerobot_fork.core import FailureFork, MinerConfig, apply_rule, get_preset, mine_pairs
 from lerobot_fork.curation.pairs import pair_episodes
-from lerobot_fork.curation.truncation import TABLE_NAME, to_frame, truncation_rows, write_table
+from lerobot_fork.curation.truncation import TABLE_NAME, keep_plan, to_frame, truncation_rows, write_table
 from lerobot_fork.errors import ForkError
 
 DEFAULT_FEATURES = ("timestamp", "frame_index", "episode_index", "index", "task_index")
@@ -55,8 +55,11 @@ class CurateResult:
 
 
 def curate(repo_id: str, root: Path, output_repo_id: str, output_root: Path, config: CurateConfig = CurateConfig(),
-           *, overwrite: bool = False, report: bool = True, progress: bool = True) -> CurateResult:
-    """Curate the local LeRobotDataset at `root` into `output_root` (see module doc). The input is only read."""
+           *, overwrite: bool = False, report: bool = True, progress: bool = True,
+           robomimic_rules: tuple | None = None) -> CurateResult:
+    """Curate the local LeRobotDataset at `root` into `output_root` (see module doc). The input is only read.
+    robomimic_rules: also write `output_root/robomimic/curated.hdf5`, a copy of the source HDF5 with one filter
+    key per rule (see robomimic_export)."""
     from lerobot.utils.constants import ACTION
 
     from lerobot_fork.datasets.lerobot_writer import write_lerobot_dataset
@@ -131,6 +134,13 @@ def curate(repo_id: str, root: Path, output_repo_id: str, output_root: Path, con
                                 "curation": {"rule": config.rule, "config_hash": miner.hash(),
                                              "source_repo_id": repo_id, "lerobot_fork_version": __version__}})
         write_table(table, staging / "meta", TABLE_NAME)
+        if robomimic_rules:
+            from lerobot_fork.curation.robomimic_export import write_robomimic_copy
+
+            curations = {r: _rule_curation(r, rule_pairs, records, lengths, ep_pairs.pairs, held_out, config.seed,
+                                           miner) for r in robomimic_rules}
+            write_robomimic_copy(Path(sidecar["source"]["file"]), staging / "robomimic" / "curated.hdf5", records,
+                                 lengths, curations)
         if report:
             from lerobot_fork.curation.report import write_report
 
@@ -141,6 +151,13 @@ def curate(repo_id: str, root: Path, output_repo_id: str, output_root: Path, con
     write_lerobot_dataset(output_root, output_repo_id, dataset.meta.fps, features, episodes(),
                           robot_type=dataset.meta.robot_type, overwrite=overwrite, before_publish=publish)
     return CurateResult(output_root, table, summary)
+
+
+def _rule_curation(rule, rule_pairs, records, lengths, pairs, held_out, seed, miner) -> dict:
+    """{episode: (keep, multiplicity)} of `rule` over every source episode (as the truncation table has it)."""
+    cur = apply_rule(rule, rule_pairs, seed=seed, min_prefix=miner.min_prefix).as_dict() if rule_pairs else {}
+    plan = keep_plan(records, lengths, pairs, {p.pair_id for p in rule_pairs}, cur, held_out, rule)
+    return {ep: (keep, mult) for ep, (_, keep, mult) in plan.items()}
 
 
 def _unusable(obs_s, obs_f, miner: MinerConfig) -> str | None:

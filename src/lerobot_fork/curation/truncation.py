@@ -15,29 +15,37 @@ COLUMNS = ["episode_index", "pair_id", "role", "split", "length", "tau_s", "tau_
 TABLE_NAME = "lerobot_fork_truncation"
 
 
+def keep_plan(records, lengths, pairs, mined, curation, held_out, rule) -> dict:
+    """{episode: (split, keep, multiplicity)} for every source episode. pairs: [(pid, s, f, dist)]; mined: pair
+    ids of train pairs with a fork; curation: {episode: (keep, multiplicity)} the rule gave the mined pairs;
+    held_out: pair ids left out of this split. Unpaired episodes and pairs the miner skipped: successes stay
+    whole, failures are kept whole only by bc_all."""
+    pair_of = {ep: pid for pid, s, f, _ in pairs for ep in (s, f)}
+    plan = {}
+    for rec in records:
+        ep = rec["episode_index"]
+        pid = pair_of.get(ep)
+        if pid is not None and pid in held_out:
+            plan[ep] = ("held_out", 0, 0)
+        elif pid in mined:
+            plan[ep] = ("train", *curation[ep])
+        else:
+            whole = rec["role"] == "success" or rule == "bc_all"
+            plan[ep] = ("unpaired" if pid is None else "skipped", *((int(lengths[ep]), 1) if whole else (0, 0)))
+    return plan
+
+
 def truncation_rows(records, lengths, pairs, forks, curation, held_out, skipped, *, rule, config_hash):
-    """Rows for every episode. records: sidecar episode records; lengths: [E]; pairs: [(pid, s, f, dist)];
-    forks: {pid: PairFork}; curation: {episode: (keep, multiplicity)} for the train pairs; held_out: pair ids
-    dropped from this split; skipped: {pid: reason}; unpaired successes stay whole, unpaired failures are kept
-    whole only by bc_all."""
-    by_episode = {}
-    for pid, s, f, dist in pairs:
-        for ep, role in ((s, "success"), (f, "failure")):
-            by_episode[ep] = (pid, role, dist)
+    """Rows for every episode (see keep_plan); forks: {pid: PairFork} of the mined train pairs; skipped:
+    {pid: reason}."""
+    plan = keep_plan(records, lengths, pairs, set(forks), curation, held_out, rule)
+    by_episode = {ep: (pid, role, dist) for pid, s, f, dist in pairs for ep, role in ((s, "success"), (f, "failure"))}
     rows = []
     for rec in records:
         ep = rec["episode_index"]
         pid, role, dist = by_episode.get(ep, (None, "unpaired", None))
         fork = forks.get(pid)
-        if pid is not None and pid in held_out:
-            split, keep, mult = "held_out", 0, 0
-        elif fork is not None:
-            split = "train"
-            keep, mult = curation[ep]
-        else:  # unpaired, or a pair the miner skipped
-            split = "unpaired" if pid is None else "skipped"
-            whole = rec["role"] == "success" or rule == "bc_all"
-            keep, mult = (int(lengths[ep]), 1) if whole else (0, 0)
+        split, keep, mult = plan[ep]
         rows.append({
             "episode_index": int(ep), "pair_id": None if pid is None else int(pid), "role": role, "split": split,
             "length": int(lengths[ep]),
