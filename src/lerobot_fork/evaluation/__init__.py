@@ -1,0 +1,1 @@
+"""Measurements of the miner against recorded ground truth."""

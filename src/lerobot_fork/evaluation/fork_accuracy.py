@@ -1,0 +1,119 @@
+"""`lerobot-fork evaluate-forks`: error of the mined failure fork tau_f against the recorded true fork, per
+failure mode, per miner preset and per alignment."""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from lerobot_fork.core import get_preset, mine_pairs
+from lerobot_fork.curation.pairs import pair_episodes
+from lerobot_fork.errors import ForkError
+
+
+@dataclass(frozen=True)
+class ForkAccuracy:
+    per_pair: pd.DataFrame  # one row per (preset, align, pair): tau_f, true_fork, error, failure_mode
+    summary: pd.DataFrame  # one row per (preset, align, failure_mode incl. "all")
+
+
+def summarize_errors(errors: np.ndarray) -> dict:
+    a = np.abs(np.asarray(errors))
+    return {"pairs": int(len(a)), "median_abs": float(np.median(a)), "mean_abs": float(a.mean()),
+            "within_4": float(np.mean(a <= 4)), "within_8": float(np.mean(a <= 8)), "max_abs": int(a.max()),
+            "beyond_20": int(np.sum(a > 20)), "mean_signed": float(np.mean(errors))}
+
+
+def evaluate_forks(repo_id: str, root: Path, presets=("paper",), aligns=("time", "dtw"), *, space="state",
+                   encoder=None, encoder_weights=None, cameras=None, device="cpu", progress=True) -> ForkAccuracy:
+    from lerobot_fork.datasets.sidecar import read_sidecar
+    from lerobot_fork.latent.observation_space import episode_actions, episode_observations, open_dataset
+
+    root = Path(root)
+    dataset = open_dataset(root, repo_id)
+    records = read_sidecar(root)["episodes"]
+    pairs = pair_episodes(records, file=root / "meta" / "lerobot_fork.json").pairs
+    truth = [(pid, s, f) for pid, s, f, _ in pairs if records[f].get("true_fork") is not None
+             and records[f]["true_fork"] >= 0]
+    if not truth:
+        raise ForkError("no failure episode carries a true fork (sidecar key true_fork); generate the data with "
+                        "`lerobot-fork generate can-paired` and convert it", file=root / "meta" / "lerobot_fork.json",
+                        key="true_fork")
+    obs = episode_observations(dataset, space=space, encoder=encoder, encoder_weights=encoder_weights,
+                               cameras=cameras, device=device, progress=progress)
+    act = episode_actions(dataset, list(range(len(records))))
+    arrays = [(obs[s], act[s], obs[f], act[f]) for _, s, f in truth]
+    rows = []
+    for preset in presets:
+        for align in aligns:
+            config = get_preset(preset).replace(align=align)
+            forks = mine_pairs(arrays, config, [pid for pid, _, _ in truth])
+            for k, (pid, s, f) in enumerate(truth):
+                true = int(records[f]["true_fork"])
+                rows.append({"preset": preset, "align": align, "space": space, "pair_id": int(pid),
+                             "failure_episode": int(f), "failure_mode": records[f].get("failure_mode") or "unknown",
+                             "tf": int(forks.tf[k]), "tau_f": int(forks.tau_f[k]), "true_fork": true,
+                             "error": int(forks.tau_f[k]) - true, "fallback": bool(forks.fallback[k])})
+    per_pair = pd.DataFrame(rows)
+    summary = []
+    for (preset, align), group in per_pair.groupby(["preset", "align"], sort=False):
+        for mode, sub in [("all", group), *sorted(group.groupby("failure_mode"))]:
+            summary.append({"preset": preset, "align": align, "space": space, "failure_mode": mode,
+                            **summarize_errors(sub["error"].to_numpy()), "fallback_rate": float(sub["fallback"].mean())})
+    return ForkAccuracy(per_pair, pd.DataFrame(summary))
+
+
+def write_fork_accuracy(result: ForkAccuracy, out_dir: Path) -> Path:
+    """Write per_pair.csv, summary.csv, summary.md, summary.json and fork_accuracy.png into `out_dir`."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    result.per_pair.to_csv(out_dir / "per_pair.csv", index=False)
+    result.summary.to_csv(out_dir / "summary.csv", index=False)
+    (out_dir / "summary.json").write_text(json.dumps(result.summary.to_dict(orient="records"), indent=1))
+    (out_dir / "summary.md").write_text(_markdown(result.summary))
+
+    combos = list(result.summary[["preset", "align"]].drop_duplicates().itertuples(index=False, name=None))
+    modes = [m for m in result.summary["failure_mode"].unique()]
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
+    width = 0.8 / max(1, len(combos))
+    for c, (preset, align) in enumerate(combos):
+        sub = result.summary[(result.summary["preset"] == preset) & (result.summary["align"] == align)].set_index("failure_mode")
+        x = np.arange(len(modes)) + c * width
+        axes[0].bar(x, [sub.loc[m, "within_8"] if m in sub.index else np.nan for m in modes], width,
+                    label=f"{preset}/{align}")
+        err = result.per_pair[(result.per_pair["preset"] == preset) & (result.per_pair["align"] == align)]["error"]
+        axes[1].hist(np.clip(err, -40, 40), bins=np.arange(-40.5, 41.5, 1), histtype="step", lw=1.2,
+                     label=f"{preset}/{align}")
+    axes[0].set_xticks(np.arange(len(modes)) + 0.4 - width / 2, modes)
+    axes[0].set_ylabel("fraction of failures within 8 steps")
+    axes[0].set_ylim(0, 1.05)
+    axes[0].axhline(0.97, color="k", ls=":", lw=1)
+    axes[0].legend(fontsize=7, frameon=False)
+    axes[1].set_xlabel("mined tau_f - true fork (steps, clipped to +-40)")
+    axes[1].set_ylabel("failures")
+    axes[1].legend(fontsize=7, frameon=False)
+    fig.tight_layout()
+    tmp = out_dir / ".fork_accuracy.partial.png"
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    os.replace(tmp, out_dir / "fork_accuracy.png")
+    return out_dir
+
+
+def _markdown(summary: pd.DataFrame) -> str:
+    cols = ["preset", "align", "failure_mode", "pairs", "median_abs", "mean_abs", "within_4", "within_8", "max_abs",
+            "beyond_20", "mean_signed", "fallback_rate"]
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for r in summary[cols].itertuples(index=False):
+        lines.append("| " + " | ".join(f"{v:.3f}" if isinstance(v, float) else str(v) for v in r) + " |")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,43 @@
+import numpy as np
+import pytest
+
+from lerobot_fork.cli import main as cli_main
+from lerobot_fork.evaluation.fork_accuracy import evaluate_forks, summarize_errors, write_fork_accuracy
+
+
+def test_summarize_errors_by_hand():
+    s = summarize_errors(np.array([0, -3, 5, 9, -25]))
+    assert s["median_abs"] == 5 and s["mean_abs"] == pytest.approx(8.4)
+    assert s["within_4"] == pytest.approx(0.4) and s["within_8"] == pytest.approx(0.6)
+    assert s["max_abs"] == 25 and s["beyond_20"] == 1 and s["mean_signed"] == pytest.approx(-2.8)
+
+
+def test_evaluate_forks_on_planted_pairs(planted_dataset, tmp_path, capsys):
+    _, root, repo = planted_dataset(6)
+    res = evaluate_forks(repo, root, presets=("paper", "smooth1"), aligns=("time", "dtw"), progress=False)
+    assert len(res.per_pair) == 6 * 4
+    allrow = res.summary[(res.summary.failure_mode == "all") & (res.summary.preset == "paper")
+                         & (res.summary["align"] == "time")].iloc[0]
+    errs = res.per_pair[(res.per_pair.preset == "paper") & (res.per_pair["align"] == "time")]["error"].abs()
+    assert allrow.median_abs == errs.median() and allrow.pairs == 6
+    assert allrow.median_abs <= 4  # planted divergences are found
+    out = write_fork_accuracy(res, tmp_path / "acc")
+    assert (out / "fork_accuracy.png").stat().st_size > 0 and "planted" in (out / "summary.md").read_text()
+    assert cli_main(["evaluate-forks", "--repo-id", repo, "--root", str(root), "--out", str(tmp_path / "c")]) == 0
+    assert "median_abs" in capsys.readouterr().out
+
+
+def test_no_ground_truth_is_an_error(tmp_path):
+    import h5py
+    from conftest import write_planted_hdf5
+
+    from lerobot_fork.datasets.robomimic_convert import convert_robomimic
+    from lerobot_fork.errors import ForkError
+
+    hdf5 = write_planted_hdf5(tmp_path / "x.hdf5", 2)
+    with h5py.File(hdf5, "r+") as f:
+        for demo in f["data"].values():
+            del demo.attrs["lerobot_fork_true_fork"]
+    convert_robomimic(hdf5, "local/x", tmp_path / "ds")
+    with pytest.raises(ForkError, match="true fork"):
+        evaluate_forks("local/x", tmp_path / "ds", progress=False)
