@@ -29,10 +29,10 @@ def test_evaluate_forks_on_planted_pairs(planted_dataset, tmp_path, capsys):
 
 def test_no_ground_truth_is_an_error(tmp_path):
     import h5py
-    from conftest import write_planted_hdf5
 
     from lerobot_fork.datasets.robomimic_convert import convert_robomimic
     from lerobot_fork.errors import ForkError
+    from lerobot_fork.testing import write_planted_hdf5
 
     hdf5 = write_planted_hdf5(tmp_path / "x.hdf5", 2)
     with h5py.File(hdf5, "r+") as f:
