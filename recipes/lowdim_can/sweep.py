@@ -1,0 +1,62 @@
+"""Low-dimensional reproduction of CoP-Miner's closed-loop result (paper Tables I-III, Fig. 1-2).
+
+    # data: 100 generated paired Can demonstrations (failures toss the can, like the real Can Paired)
+    lerobot-fork generate can-paired --pairs 100 --seed 0 --failure-modes toss --out outputs/can100.hdf5
+    lerobot-fork convert robomimic --hdf5 outputs/can100.hdf5 --repo-id local/can100 --root outputs/can100
+    # sweep (resumable: rerun the same command after a kill)
+    python recipes/lowdim_can/sweep.py --preset cpu-small --root outputs/can100 --out outputs/sweep_cpu_small
+
+Presets:
+  paper      the paper's budget (LSTM 2x400, lr 1e-4, 300 epochs x 100 steps, 50 rollouts, 11 split seeds,
+             20/50/80 train pairs); for a GPU (--device cuda).
+  cpu-small  5 methods x 3 split seeds at 80 train pairs in about 2 hours on 2 CPU cores: LSTM 2x128,
+             lr 1e-3, batch 100, 15,000 steps (~21 ms per step here), 50 rollouts; BC-success also gets a
+             learning curve (5 checkpoints, 20 rollouts each) on split seed 0.
+  smoke      a few steps and two rollouts, to check the plumbing (tests run it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+
+from lerobot_fork.experiments.lowdim_sweep import METHOD_RULES, SweepConfig, run_sweep
+
+PRESETS = {
+    "paper": dict(methods=("BC-all", "BC-success", "CoP-prefix", "Midpoint-prefix", "Shuffled-prefix",
+                           "Global-median-prefix", "BC-success-equal-transitions", "CoP+16"),
+                  split_seeds=tuple(range(11)), train_pairs=(20, 50, 80), rnn_hidden_dim=400, lr=1e-4,
+                  steps=30_000, rollouts=50, curve_points=10),
+    "cpu-small": dict(methods=("BC-all", "BC-success", "CoP-prefix", "Midpoint-prefix", "Shuffled-prefix"),
+                      split_seeds=(0, 1, 2), train_pairs=(80,), rnn_hidden_dim=128, lr=1e-3, steps=15_000,
+                      rollouts=50, curve_points=5, curve_rollouts=20),
+    "smoke": dict(methods=("BC-success", "CoP-prefix"), split_seeds=(0,), rnn_hidden_dim=16, lr=1e-3, steps=4,
+                  batch_size=8, rollouts=2, horizon=30, workers=1, curve_points=2, curve_rollouts=1),
+}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--preset", choices=sorted(PRESETS), default="cpu-small")
+    ap.add_argument("--repo-id", default="local/can100")
+    ap.add_argument("--root", required=True, help="paired LeRobotDataset (from lerobot-fork convert robomimic)")
+    ap.add_argument("--out", required=True, help="sweep folder (resumes if it exists)")
+    ap.add_argument("--methods", nargs="+", choices=list(METHOD_RULES), help="override the preset's methods")
+    ap.add_argument("--train-pairs", nargs="+", type=int)
+    ap.add_argument("--split-seeds", nargs="+", type=int)
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--workers", type=int, help="rollout worker processes")
+    args = ap.parse_args(argv)
+    overrides = {k: tuple(v) if isinstance(v, list) else v for k, v in
+                 (("methods", args.methods), ("train_pairs", args.train_pairs), ("split_seeds", args.split_seeds),
+                  ("workers", args.workers)) if v is not None}
+    cfg = SweepConfig(repo_id=args.repo_id, root=args.root, out=args.out, device=args.device,
+                      **{**PRESETS[args.preset], **overrides}, notes={"preset": args.preset})
+    runs = run_sweep(cfg)
+    print(f"{len(runs)} runs finished; tables and figures in {cfg.out}")
+    print(open(f"{cfg.out}/results.md").read())
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,243 @@
+"""The low-dimensional reproduction sweep (paper Sec. IV-V): for every split seed x train-pair count x method,
+curate the paired dataset with the method's rule, train BC-RNN-GMM through `lerobot-fork train` (lerobot-train
+with our plugins), evaluate closed-loop success in robosuite, and write the paper's tables and figures.
+
+Each run lives in `<out>/runs/<run_id>/` and is finished when its `result.json` exists; a killed sweep resumes
+by skipping finished runs and restarting unfinished ones from scratch. Every result records the run's config,
+seeds, the curated dataset's hash and the lerobot-fork version.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import pandas as pd
+
+from lerobot_fork import __version__
+from lerobot_fork.errors import ForkError
+
+METHOD_RULES = {  # paper name -> curation rule
+    "BC-all": "bc_all",
+    "BC-success": "bc_success",
+    "CoP-prefix": "cop_prefix",
+    "Midpoint-prefix": "midpoint_prefix",
+    "Shuffled-prefix": "shuffled_prefix",
+    "Global-median-prefix": "global_median_prefix",
+    "BC-success-equal-transitions": "bc_success_equal_transitions",
+    "Mismatched-fork-prefix": "mismatched_fork_prefix",
+    "CoP+16": "late+16",
+}
+COMPARISONS = [("CoP-prefix", "BC-all"), ("CoP-prefix", "BC-success"), ("CoP-prefix", "Midpoint-prefix"),
+               ("CoP-prefix", "Shuffled-prefix"), ("BC-success", "BC-all"),
+               ("CoP-prefix", "Global-median-prefix"), ("CoP-prefix", "BC-success-equal-transitions"),
+               ("CoP+16", "CoP-prefix")]
+
+
+@dataclass(frozen=True)
+class SweepConfig:
+    repo_id: str  # the paired LeRobotDataset (converted with `lerobot-fork convert robomimic`)
+    root: str
+    out: str  # sweep folder
+    methods: tuple = ("BC-all", "BC-success", "CoP-prefix", "Midpoint-prefix", "Shuffled-prefix")
+    split_seeds: tuple = (0, 1, 2)
+    train_pairs: tuple = (80,)
+    preset: str = "paper"  # fork-miner preset for CoP-derived rules
+    align: str = "time"
+    # policy and trainer (lerobot-train arguments)
+    rnn_hidden_dim: int = 400
+    rnn_num_layers: int = 2
+    lr: float = 1e-4
+    batch_size: int = 100
+    steps: int = 30_000  # 300 epochs x 100 steps in the paper
+    extra_train_args: tuple = ()
+    # evaluation
+    rollouts: int = 50
+    horizon: int = 400
+    eval_seed: int = 100_000  # rollout seeds are eval_seed + 0 .. rollouts-1, the same for every run
+    workers: int = 2
+    # learning curve: extra checkpoints of these methods (split seed 0 only), each evaluated with curve_rollouts
+    curve_methods: tuple = ("BC-success",)
+    curve_points: int = 0
+    curve_rollouts: int = 20
+    device: str = "cpu"
+    notes: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        unknown = [m for m in self.methods if m not in METHOD_RULES]
+        if unknown:
+            raise ForkError(f"unknown methods {unknown}; known: {list(METHOD_RULES)}")
+
+
+def run_id(n_train: int, seed: int, method: str) -> str:
+    return f"n{n_train}_s{seed}_{method}"
+
+
+def dataset_hash(root: Path) -> str:
+    """sha256 over the curated dataset's data and meta files (names and bytes), report excluded."""
+    h = hashlib.sha256()
+    for p in sorted(Path(root).rglob("*")):
+        rel = p.relative_to(root)
+        if p.is_file() and rel.parts[0] in ("data", "meta"):
+            h.update(str(rel).encode())
+            h.update(p.read_bytes())
+    return h.hexdigest()
+
+
+def _pair_ids(root: Path) -> list[int]:
+    from lerobot_fork.curation.pairs import pair_episodes
+    from lerobot_fork.datasets.sidecar import read_sidecar
+
+    return [p[0] for p in pair_episodes(read_sidecar(root)["episodes"]).pairs]
+
+
+def _train(cfg: SweepConfig, data_root: Path, repo_id: str, out: Path, seed: int, save_freq: int) -> float:
+    cmd = [sys.executable, "-m", "lerobot_fork.cli", "train", f"--dataset.repo_id={repo_id}",
+           f"--dataset.root={data_root}", "--policy.type=bc_rnn_gmm", f"--policy.device={cfg.device}",
+           "--policy.push_to_hub=false", f"--policy.rnn_hidden_dim={cfg.rnn_hidden_dim}",
+           f"--policy.rnn_num_layers={cfg.rnn_num_layers}", f"--policy.optimizer_lr={cfg.lr}",
+           f"--batch_size={cfg.batch_size}", f"--steps={cfg.steps}", f"--save_freq={save_freq}",
+           "--save_checkpoint=true", "--num_workers=0", "--wandb.enable=false", f"--seed={seed}",
+           f"--log_freq={max(1, min(1000, cfg.steps // 10))}", f"--output_dir={out}", *cfg.extra_train_args]
+    t = time.perf_counter()
+    log = out.parent / "train.log"
+    with open(log, "w") as fh:
+        proc = subprocess.run(cmd, stdout=fh, stderr=subprocess.STDOUT, env={**os.environ, "HF_HUB_OFFLINE": "1"})
+    if proc.returncode != 0:
+        raise ForkError(f"training failed (exit {proc.returncode}); see {log}", file=log)
+    return time.perf_counter() - t
+
+
+def _evaluate(cfg: SweepConfig, policy_dir: Path, n: int) -> list[dict]:
+    from lerobot_fork.envs.configs import RobosuiteCanEnvConfig
+    from lerobot_fork.rollout import run_rollouts
+
+    env_cfg = RobosuiteCanEnvConfig(env_args_path=str(cfg.root), episode_length=cfg.horizon)
+    results = run_rollouts(policy_dir, seeds=range(cfg.eval_seed, cfg.eval_seed + n), env_cfg=env_cfg,
+                           n_workers=cfg.workers)
+    return [asdict(r) for r in results]
+
+
+def _checkpoints(train_dir: Path) -> list[tuple[int, Path]]:
+    ck = train_dir / "checkpoints"
+    out = []
+    for d in sorted(ck.iterdir()) if ck.is_dir() else []:
+        if d.name.isdigit() and (d / "pretrained_model" / "config.json").is_file():
+            out.append((int(d.name), d / "pretrained_model"))
+    return out
+
+
+def run_one(cfg: SweepConfig, n_train: int, seed: int, method: str, log=print) -> dict:
+    from lerobot_fork.core import split_pairs
+    from lerobot_fork.curation.curate import CurateConfig, curate
+
+    rid = run_id(n_train, seed, method)
+    run_dir = Path(cfg.out) / "runs" / rid
+    result_path = run_dir / "result.json"
+    if result_path.is_file():
+        return json.loads(result_path.read_text())
+    if run_dir.exists():  # an unfinished run: start it again
+        shutil.rmtree(run_dir)
+    run_dir.mkdir(parents=True)
+    t0 = time.perf_counter()
+    root = Path(cfg.root)
+    train_ids, held = split_pairs(_pair_ids(root), n_train, seed)
+    data_root = run_dir / "data"
+    cur = curate(cfg.repo_id, root, f"local/{rid}", data_root,
+                 CurateConfig(rule=METHOD_RULES[method], preset=cfg.preset, align=cfg.align, seed=seed,
+                              train_pairs=tuple(train_ids)), report=False, progress=False)
+    curve = method in cfg.curve_methods and seed == cfg.split_seeds[0] and cfg.curve_points > 0
+    save_freq = max(1, cfg.steps // cfg.curve_points) if curve else cfg.steps
+    train_s = _train(cfg, data_root, f"local/{rid}", run_dir / "train", seed, save_freq)
+    checkpoints = _checkpoints(run_dir / "train")
+    if not checkpoints or checkpoints[-1][0] != cfg.steps:
+        raise ForkError(f"no checkpoint at step {cfg.steps}", file=run_dir / "train")
+    t = time.perf_counter()
+    episodes = _evaluate(cfg, checkpoints[-1][1], cfg.rollouts)
+    eval_s = time.perf_counter() - t
+    learning_curve = []
+    if curve:
+        for step, path in checkpoints[:-1]:
+            eps = _evaluate(cfg, path, cfg.curve_rollouts)
+            learning_curve.append({"step": step, "rollouts": len(eps), "success": sum(e["success"] for e in eps) / len(eps)})
+        learning_curve.append({"step": cfg.steps, "rollouts": len(episodes),
+                               "success": sum(e["success"] for e in episodes) / len(episodes)})
+    for _, path in checkpoints[:-1]:
+        shutil.rmtree(path.parent, ignore_errors=True)  # keep only the final policy
+    result = {
+        "run_id": rid, "method": method, "rule": METHOD_RULES[method], "split_seed": seed, "train_pairs": n_train,
+        "train_pair_ids": train_ids, "held_out_pair_ids": held, "success": sum(e["success"] for e in episodes) / len(episodes),
+        "rollouts": len(episodes), "rollout_seeds": [cfg.eval_seed, cfg.eval_seed + cfg.rollouts - 1],
+        "episodes": episodes, "learning_curve": learning_curve,
+        "curated": {"episodes": cur.summary["episodes_out"], "frames": cur.summary["frames_out"],
+                    "kept_fraction_of_failed": cur.summary["kept_fraction_of_failed"],
+                    "dataset_sha256": dataset_hash(data_root), "config_hash": cur.summary["config_hash"]},
+        "source_dataset_sha256": json.loads((root / "meta" / "lerobot_fork.json").read_text())["source"]["sha256"],
+        "config": asdict(cfg), "lerobot_fork_version": __version__,
+        "seconds": {"train": train_s, "eval": eval_s, "total": time.perf_counter() - t0},
+    }
+    tmp = result_path.with_suffix(".partial")
+    tmp.write_text(json.dumps(result, indent=1))
+    os.replace(tmp, result_path)
+    shutil.rmtree(data_root / "data", ignore_errors=True)  # the frames can be rebuilt from the table and seed
+    return result
+
+
+def run_sweep(cfg: SweepConfig, log=print) -> pd.DataFrame:
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "sweep_config.json").write_text(json.dumps(asdict(cfg), indent=1))
+    plan = [(n, s, m) for n in cfg.train_pairs for s in cfg.split_seeds for m in cfg.methods]
+    for k, (n, s, m) in enumerate(plan):
+        done = (out / "runs" / run_id(n, s, m) / "result.json").is_file()
+        log(f"[{k + 1}/{len(plan)}] {run_id(n, s, m)}{' (done)' if done else ''}")
+        r = run_one(cfg, n, s, m, log)
+        log(f"    success {r['success']:.2f} ({r['rollouts']} rollouts), {r['seconds']['total']:.0f} s")
+        write_outputs(cfg)
+    return collect_runs(out)
+
+
+def collect_runs(out: Path) -> pd.DataFrame:
+    rows = []
+    for p in sorted((Path(out) / "runs").glob("*/result.json")):
+        r = json.loads(p.read_text())
+        rows.append({k: r[k] for k in ("run_id", "method", "split_seed", "train_pairs", "success", "rollouts")})
+    return pd.DataFrame(rows)
+
+
+def write_outputs(cfg: SweepConfig) -> None:
+    """results.md / .csv, paired.md / .csv and the figures, from every finished run so far."""
+    from lerobot_fork.experiments.figures import plot_learning_curve, plot_success_per_method, plot_success_vs_pairs
+    from lerobot_fork.experiments.stats import paired_comparisons, results_table, to_markdown
+
+    out = Path(cfg.out)
+    runs = collect_runs(out)
+    if runs.empty:
+        return
+    table = results_table(runs)
+    comps = [(a, b) for a, b in COMPARISONS if a in cfg.methods and b in cfg.methods]
+    paired = paired_comparisons(runs, comps)
+    runs.to_csv(out / "runs.csv", index=False)
+    table.to_csv(out / "results.csv", index=False)
+    paired.to_csv(out / "paired.csv", index=False)
+    (out / "results.md").write_text("# Closed-loop success per method\n\n" + to_markdown(table) +
+                                    "\n# Paired comparisons (two-sided paired t-test on seed-level success)\n\n" +
+                                    to_markdown(paired))
+    plot_success_per_method(runs, out / "fig1_success_per_method.png")
+    if runs.train_pairs.nunique() > 1:
+        plot_success_vs_pairs(table, out / "fig2_success_vs_train_pairs.png")
+    curves = []
+    for p in sorted((out / "runs").glob("*/result.json")):
+        r = json.loads(p.read_text())
+        curves += [{"method": r["method"], "run_id": r["run_id"], **c} for c in r.get("learning_curve", [])]
+    if curves:
+        frame = pd.DataFrame(curves)
+        frame.to_csv(out / "learning_curve.csv", index=False)
+        plot_learning_curve(frame, out / "learning_curve.png")
