@@ -57,16 +57,19 @@ def test_store_then_load_round_trip_and_merge(tmp_path, spec):
     assert sorted(os.listdir(cache.directory)) == [f"{key}.json", f"{key}.npz"]  # no temp files left
 
 
-def test_store_prunes_entries_of_another_dataset_state(tmp_path, spec):
-    cache = LatentCache(tmp_path)
+def test_store_prunes_entries_of_another_state_of_the_same_dataset(tmp_path, spec):
+    cache = LatentCache(tmp_path / "shared")
     old_key, old_id = latent_cache_key(spec, "cam", True, "old")
     new_key, new_id = latent_cache_key(spec, "cam", True, "new")
     keep_key, keep_id = latent_cache_key(spec, "cam2", True, "new")
-    cache.store(old_key, old_id, _latents(0, [0]))
-    cache.store(keep_key, keep_id, _latents(0, [0]))
-    cache.store(new_key, new_id, _latents(0, [0]))
+    other_key, other_id = latent_cache_key(spec, "cam", True, "other dataset")
+    cache.store(old_key, old_id, _latents(0, [0]), dataset_root=tmp_path / "a")
+    cache.store(keep_key, keep_id, _latents(0, [0]), dataset_root=tmp_path / "a")
+    cache.store(other_key, other_id, _latents(0, [0]), dataset_root=tmp_path / "b")
+    cache.store(new_key, new_id, _latents(0, [0]), dataset_root=tmp_path / "a")
     assert cache.manifest(old_key) is None and not cache.entry_paths(old_key)[0].exists()
     assert cache.load(keep_key, [0]) and cache.load(new_key, [0])
+    assert cache.load(other_key, [0])  # another dataset sharing the directory keeps its entry
 
 
 def test_a_corrupt_entry_is_a_miss(tmp_path, spec):

@@ -4,8 +4,9 @@ re-encode.
 Layout: `<dataset root>/latents/<key>.npz` (arrays "episode_<index>", float32 [T, Z]) and `<key>.json` (the
 manifest: what the key was made from, the episodes held, Z). The key is the sha256 of the encoder identity
 (name, weights sha256, preprocessing, output size), the camera key, the L2 flag and the dataset fingerprint;
-any change gives a new key, so a stale entry is never read. Entries whose dataset fingerprint no longer
-matches are removed when a new entry is written. Files are written to a temporary name and renamed into
+any change gives a new key, so a stale entry is never read. When an entry is written, the entries of the
+same dataset root whose fingerprint no longer matches are removed (a directory shared by several datasets
+keeps theirs). Files are written to a temporary name and renamed into
 place; the dataset's own files (data/, videos/, meta/) are never touched.
 """
 
@@ -105,8 +106,10 @@ class LatentCache:
             return {}
         return found
 
-    def store(self, key: str, identity: dict, latents: dict[int, np.ndarray]) -> Path:
-        """Merge `latents` (episode -> [T, Z]) into entry `key`, atomically; returns the .npz path."""
+    def store(self, key: str, identity: dict, latents: dict[int, np.ndarray],
+              dataset_root: str | Path | None = None) -> Path:
+        """Merge `latents` (episode -> [T, Z]) into entry `key`, atomically; returns the .npz path. With
+        `dataset_root`, entries of that same root made from another state of its data are then removed."""
         self.directory.mkdir(parents=True, exist_ok=True)
         npz_path, meta_path = self.entry_paths(key)
         old = self.manifest(key)
@@ -120,18 +123,24 @@ class LatentCache:
             "frames": int(sum(len(z) for z in merged.values())),
             "dim": dims.pop() if len(dims) == 1 else None,
             "written": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            "dataset_root": None if dataset_root is None else str(Path(dataset_root).resolve()),
         }
         _atomic_write(npz_path, lambda f: np.savez(f, **{_episode_name(ep): z for ep, z in merged.items()}))
         _atomic_write(meta_path, lambda f: f.write(json.dumps(manifest, indent=1, sort_keys=True).encode()))
-        self.prune_stale(identity["dataset_fingerprint"])
+        if dataset_root is not None:
+            self.prune_stale(manifest["dataset_root"], identity["dataset_fingerprint"])
         return npz_path
 
-    def prune_stale(self, fingerprint: str) -> list[Path]:
-        """Remove entries made from another state of the dataset (they can never be hit again)."""
+    def prune_stale(self, dataset_root: str | Path, fingerprint: str) -> list[Path]:
+        """Remove the entries of `dataset_root` made from another state of its data (they can never be hit
+        again). Entries of other datasets sharing the directory are left alone."""
+        root = str(Path(dataset_root).resolve())
         removed = []
         for meta_path in self.directory.glob("*.json"):
             manifest = self.manifest(meta_path.stem)
-            if manifest is None or manifest.get("dataset_fingerprint") == fingerprint:
+            if manifest is None or manifest.get("dataset_root") != root:
+                continue
+            if manifest.get("dataset_fingerprint") == fingerprint:
                 continue
             for path in self.entry_paths(meta_path.stem):
                 path.unlink(missing_ok=True)

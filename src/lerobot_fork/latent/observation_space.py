@@ -119,7 +119,7 @@ def latent_observations(dataset, episodes: Sequence[int], encoder: FrozenEncoder
             found.update(encoded.latents)
             if store is not None:
                 try:
-                    store.store(key, identity, encoded.latents)
+                    store.store(key, identity, encoded.latents, dataset_root=dataset.root)
                 except OSError as err:
                     warnings.warn(f"latents not cached in {store.directory} ({err})", stacklevel=2)
         per_camera.append(found)
