@@ -244,7 +244,8 @@ class RobomimicReader:
                 episode=demo,
                 key=spec.action_key,
             )
-        num_samples = group.attrs.get("num_samples")
+        attrs = dict(group.attrs)  # one read of the demo's attributes
+        num_samples = attrs.get("num_samples")
         if num_samples is not None and int(num_samples) != length:
             raise ForkError(
                 f"says {int(num_samples)} frames, actions have {length}",
@@ -262,9 +263,9 @@ class RobomimicReader:
         rewards = self._scalar(group, demo, spec.reward_key, length)  # [T]
         frames[REWARD] = rewards
         frames[DONE] = self._scalar(group, demo, spec.done_key, length) != 0  # [T] bool
-        return SourceEpisode(demo=demo, frames=frames, record=self._record(group, demo, rewards))
+        return SourceEpisode(demo=demo, frames=frames, record=self._record(group, attrs, demo, rewards))
 
-    def _record(self, group: h5py.Group, demo: str, rewards: np.ndarray) -> dict:
+    def _record(self, group: h5py.Group, attrs: dict, demo: str, rewards: np.ndarray) -> dict:
         total = float(np.sum(rewards, dtype=np.float64))
         if self.spec.success_rule == "return_positive":
             success = total > 0
@@ -277,7 +278,7 @@ class RobomimicReader:
             raise ForkError(
                 "initial state must be a finite vector", file=self.path, episode=demo, key="states"
             )
-        model_file = group.attrs.get("model_file")
+        model_file = attrs.get("model_file")
         if model_file is None:
             raise ForkError(
                 "missing attribute (needed to rebuild the simulator)",
@@ -292,7 +293,7 @@ class RobomimicReader:
             "masks": sorted(name for name, members in self.masks.items() if demo in members),
             "init_state": init_state.tolist(),
             "model_file": _text(model_file),
-            **self._ground_truth(group, demo),
+            **self._ground_truth(attrs, demo),
         }
         if record["role"] is None:
             record["role"] = "success" if success else "failure"
@@ -305,10 +306,10 @@ class RobomimicReader:
             )
         return record
 
-    def _ground_truth(self, group: h5py.Group, demo: str) -> dict:
+    def _ground_truth(self, attrs: dict, demo: str) -> dict:
         values = {}
         for field, attr in GROUND_TRUTH_ATTRS.items():
-            raw = group.attrs.get(attr)
+            raw = attrs.get(attr)
             key = f"attrs/{attr}"
             if raw is None:
                 values[field] = None
@@ -333,7 +334,10 @@ class RobomimicReader:
     # -- arrays -------------------------------------------------------------------------------------------
 
     def _read(self, group: h5py.Group, demo: str, key: str, rows=()) -> np.ndarray:
-        dataset = group.get(key)
+        try:
+            dataset = group[key]
+        except KeyError:
+            dataset = None
         if not isinstance(dataset, h5py.Dataset):
             raise ForkError("missing key", file=self.path, episode=demo, key=key)
         try:
