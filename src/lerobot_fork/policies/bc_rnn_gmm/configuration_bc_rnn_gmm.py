@@ -13,6 +13,8 @@ from lerobot.configs import FeatureType, NormalizationMode, PreTrainedConfig
 from lerobot.optim import AdamConfig
 from lerobot.utils.constants import OBS_ENV_STATE, OBS_STATE
 
+from lerobot_fork.errors import ForkError
+
 RNN_TYPES = ("LSTM", "GRU")
 STD_ACTIVATIONS = ("softplus", "exp")
 
@@ -39,7 +41,7 @@ class BCRNNGMMConfig(PreTrainedConfig):
     rnn_hidden_dim: int = 400
     # Stacked recurrent layers (robomimic algo.rnn.num_layers).
     rnn_num_layers: int = 2
-    # Hidden sizes of a ReLU MLP between the RNN and the GMM head; empty = none (robomimic actor_layer_dims=()).
+    # Hidden sizes of a ReLU MLP between RNN and GMM head; empty = none (robomimic actor_layer_dims=()).
     actor_layer_dims: list[int] = field(default_factory=list)
     # Number of mixture components (robomimic algo.gmm.num_modes).
     num_modes: int = 5
@@ -62,24 +64,33 @@ class BCRNNGMMConfig(PreTrainedConfig):
         }
     )
 
-    # Adam, lr 1e-4, no weight decay, no gradient clipping (robomimic optim_params.policy; 0 disables clipping).
+    # Adam, lr 1e-4, no weight decay, no gradient clipping (robomimic optim_params.policy; 0 = no clip).
     optimizer_lr: float = 1e-4
     optimizer_weight_decay: float = 0.0
     optimizer_grad_clip_norm: float = 0.0
 
+    # Unused. With `--policy.path=P`, lerobot 0.6.1's lerobot-eval re-applies every --policy.* argument to
+    # the loaded config, `--policy.discover_packages_path=lerobot_fork.policies` included: accept it.
+    discover_packages_path: str | None = None
+
     def __post_init__(self):
         super().__post_init__()
         if self.rnn_type not in RNN_TYPES:
-            raise ValueError(f"rnn_type must be one of {RNN_TYPES}, got {self.rnn_type!r}")
+            raise ForkError(f"must be one of {RNN_TYPES}, got {self.rnn_type!r}", key="rnn_type")
         if self.std_activation not in STD_ACTIVATIONS:
-            raise ValueError(f"std_activation must be one of {STD_ACTIVATIONS}, got {self.std_activation!r}")
+            raise ForkError(
+                f"must be one of {STD_ACTIVATIONS}, got {self.std_activation!r}", key="std_activation"
+            )
         for name in ("seq_length", "rnn_horizon", "rnn_hidden_dim", "rnn_num_layers", "num_modes"):
             if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+                raise ForkError(f"must be >= 1, got {getattr(self, name)}", key=name)
+        if any(d < 1 for d in self.actor_layer_dims):
+            raise ForkError(f"sizes must be >= 1, got {self.actor_layer_dims}", key="actor_layer_dims")
         if self.min_std < 0:
-            raise ValueError(f"min_std must be >= 0, got {self.min_std}")
+            raise ForkError(f"must be >= 0, got {self.min_std}", key="min_std")
         if self.n_obs_steps != 1:
-            raise ValueError(f"BC-RNN-GMM keeps history in its recurrent state: n_obs_steps must be 1, got {self.n_obs_steps}")
+            # History lives in the recurrent state; windows come from seq_length.
+            raise ForkError(f"must be 1 for an RNN policy, got {self.n_obs_steps}", key="n_obs_steps")
 
     def get_optimizer_preset(self) -> AdamConfig:
         return AdamConfig(
@@ -93,7 +104,7 @@ class BCRNNGMMConfig(PreTrainedConfig):
 
     @property
     def state_keys(self) -> list[str]:
-        """Input keys, in concatenation order: observation.state, observation.environment_state, other states."""
+        """Input keys in concatenation order: observation.state, observation.environment_state, others."""
         feats = self.input_features or {}
         lowdim = [k for k, ft in feats.items() if ft.type in (FeatureType.STATE, FeatureType.ENV)]
         head = [k for k in (OBS_STATE, OBS_ENV_STATE) if k in lowdim]
@@ -105,11 +116,16 @@ class BCRNNGMMConfig(PreTrainedConfig):
 
     def validate_features(self) -> None:
         if self.image_features:
-            raise ValueError(f"bc_rnn_gmm takes low-dim inputs only; got image features {sorted(self.image_features)}")
+            raise ForkError(
+                f"bc_rnn_gmm takes low-dim inputs only, got {sorted(self.image_features)}",
+                key="input_features",
+            )
         if not self.state_keys:
-            raise ValueError("bc_rnn_gmm needs observation.state and/or observation.environment_state among the inputs")
+            raise ForkError(
+                "needs observation.state and/or observation.environment_state", key="input_features"
+            )
         if self.action_feature is None:
-            raise ValueError("bc_rnn_gmm needs an 'action' output feature")
+            raise ForkError("needs an 'action' output feature", key="output_features")
 
     @property
     def observation_delta_indices(self) -> list[int]:
