@@ -1,0 +1,88 @@
+"""LeRobot `EnvConfig` for the robosuite Can env: `lerobot-eval --env.type=robosuite_can`."""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass, field
+
+import gymnasium as gym
+from lerobot.configs import FeatureType, PolicyFeature
+from lerobot.envs.configs import EnvConfig
+from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
+
+from lerobot_fork.envs.robosuite_can_env import ENV_STATE_DIM, STATE_DIM, RobosuiteCanEnv, load_env_args
+from lerobot_fork.sim.robosuite_can import ACTION_DIM, CONTROL_FREQ, DEFAULT_HORIZON
+
+
+@EnvConfig.register_subclass("robosuite_can")
+@dataclass
+class RobosuiteCanEnvConfig(EnvConfig):
+    """robosuite PickPlaceCan (Panda, OSC_POSE) with the LeRobot dataset's low-dim observations."""
+
+    task: str | None = "PickPlaceCan"
+    fps: int = CONTROL_FREQ
+    # Steps before truncation (robomimic's Can rollout horizon).
+    episode_length: int = DEFAULT_HORIZON
+    # Where to read robomimic env_args: a LeRobot dataset root (meta/lerobot_fork.json), a sidecar or env_args
+    # JSON, or a RoboMimic HDF5. None: lerobot_fork.sim.robosuite_can.default_env_args().
+    env_args_path: str | None = None
+    # End the episode as soon as the task succeeds (robomimic's terminate_on_success).
+    terminate_on_success: bool = True
+    # Camera for videos (e.g. "agentview"); rendering costs ~10x the physics. None: black 16x16 frames.
+    render_camera: str | None = None
+    # Rendered frame size (square) when render_camera is set.
+    render_size: int = 128
+    features: dict[str, PolicyFeature] = field(
+        default_factory=lambda: {
+            ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(ACTION_DIM,)),
+            "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(STATE_DIM,)),
+            "environment_state": PolicyFeature(type=FeatureType.ENV, shape=(ENV_STATE_DIM,)),
+        }
+    )
+    features_map: dict[str, str] = field(
+        default_factory=lambda: {
+            ACTION: ACTION,
+            "agent_pos": OBS_STATE,
+            "environment_state": OBS_ENV_STATE,
+        }
+    )
+
+    def __post_init__(self):
+        if self.episode_length < 1:
+            raise ValueError(f"episode_length must be >= 1, got {self.episode_length}")
+
+    @property
+    def gym_kwargs(self) -> dict:
+        """Keyword arguments of `RobosuiteCanEnv` (env_args read from `env_args_path`)."""
+        return {
+            "env_args": load_env_args(self.env_args_path) if self.env_args_path else None,
+            "horizon": self.episode_length,
+            "terminate_on_success": self.terminate_on_success,
+            "render_camera": self.render_camera,
+            "render_size": self.render_size,
+        }
+
+    def make_env(self) -> RobosuiteCanEnv:
+        """One env, no vectorisation."""
+        return RobosuiteCanEnv(**self.gym_kwargs)
+
+    def create_envs(
+        self, n_envs: int, use_async_envs: bool = False
+    ) -> dict[str, dict[int, gym.vector.VectorEnv]]:
+        """{"robosuite_can": {0: VectorEnv}}: AsyncVectorEnv (a process per env) if asked and n_envs > 1.
+
+        Sub-envs freeze after their episode ends (lerobot's FreezeAfterEpisodeEnd), so a finished env is not
+        auto-reset and re-simulated while the others run on.
+        """
+        from lerobot.envs.utils import freeze_after_episode_end
+
+        factory = freeze_after_episode_end(functools.partial(RobosuiteCanEnv, **self.gym_kwargs))
+        if use_async_envs and n_envs > 1:
+            vec = gym.vector.AsyncVectorEnv(
+                [factory] * n_envs, context="forkserver", autoreset_mode=gym.vector.AutoresetMode.SAME_STEP
+            )
+        else:
+            vec = gym.vector.SyncVectorEnv(
+                [factory] * n_envs, autoreset_mode=gym.vector.AutoresetMode.SAME_STEP
+            )
+        return {self.type: {0: vec}}
