@@ -197,3 +197,10 @@ def test_cuda_device_refused_without_cuda():
         pytest.skip("CUDA is available here")
     with pytest.raises(ForkError, match="CUDA"):
         get_encoder("random_conv", device="cuda")
+
+
+def test_name_suffix_sets_the_input_side():
+    assert get_encoder("random_conv@48").spec.input_size == (48, 48)
+    assert get_encoder("random_conv@48").spec.name == "random_conv"
+    with pytest.raises(ForkError, match="names input side"):
+        get_encoder("random_conv@48", image_size=32)

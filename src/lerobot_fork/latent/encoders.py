@@ -458,13 +458,27 @@ ENCODERS: dict[str, EncoderEntry] = {
 
 
 def list_encoders() -> dict[str, str]:
-    """Registered names and one line each; plus any 'module:<import.path>:<attr>'."""
+    """Registered names and one line each; plus any 'module:<import.path>:<attr>', and '<name>@<side>'."""
     return {name: entry.doc for name, entry in ENCODERS.items()}
+
+
+def split_image_size(name: str, image_size: int | None = None) -> tuple[str, int | None]:
+    """"resnet18@84" -> ("resnet18", 84): a CLI-friendly way to set the network input side.
+
+    >>> split_image_size("resnet18@84"), split_image_size("random_conv")
+    (('resnet18', 84), ('random_conv', None))
+    """
+    base, sep, size = name.rpartition("@")
+    if not sep or not size.isdigit():
+        return name, image_size
+    if image_size is not None and int(image_size) != int(size):
+        raise ForkError(f"encoder {name!r} names input side {size} but image_size={image_size} was passed")
+    return base, int(size)
 
 
 def get_encoder(name: str, *, weights: str | Path | None = None, device: str = "cpu", seed: int = 0,
                 image_size: int | None = None, download: bool = False, random_init: bool = False) -> FrozenEncoder:
-    """A frozen encoder by name.
+    """A frozen encoder by name; "<name>@<side>" sets the square network input side (e.g. "resnet18@84").
 
     weights: a local checkpoint file (else the encoder's default file under $TORCH_HOME/hub/checkpoints).
     seed: initialises "random_conv" (and any random_init encoder).
@@ -473,6 +487,7 @@ def get_encoder(name: str, *, weights: str | Path | None = None, device: str = "
     random_init: build the architecture with seeded random weights instead of loading any (throughput
         benchmarks only: the latents carry no pretrained meaning).
     """
+    name, image_size = split_image_size(name, image_size)
     if name.startswith(MODULE_PREFIX):
         entry = EncoderEntry(_build_custom, "custom")
     else:
