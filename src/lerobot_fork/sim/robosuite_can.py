@@ -150,6 +150,8 @@ def reset_to(env, state: np.ndarray) -> dict:
     """Set the simulator to a stored flattened state (as robomimic's reset_to) and return fresh observations."""
     env.sim.set_state_from_flattened(np.asarray(state, dtype=np.float64))
     env.sim.forward()
+    # Twice: the object-to-eef sensors read the gripper pose from the previous update's cache.
+    env._get_observations(force_update=True)
     return env._get_observations(force_update=True)
 
 

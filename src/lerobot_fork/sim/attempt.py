@@ -1,0 +1,134 @@
+"""Run one demonstration attempt of the scripted expert in PickPlaceCan and record it as RoboMimic stores a
+demo: states, actions, rewards, dones, obs and next_obs, plus where the fork falls in this attempt."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from lerobot_fork.sim import expert as ex
+from lerobot_fork.sim.robosuite_can import LOWDIM_KEYS, is_success, lowdim_obs, reset_to, sim_state
+
+SUCCESS = "success"
+FAILURE = "failure"
+
+
+@dataclass(frozen=True)
+class ForkPlan:
+    """Where a pair forks: the failure mode and the threshold `u` on that mode's progress measure."""
+
+    mode: str  # one of expert.FAILURES
+    threshold: float  # u: the fork is the first step whose progress reaches u
+
+    @property
+    def spec(self) -> ex.FailureSpec:
+        return ex.FAILURES[self.mode]
+
+
+@dataclass
+class Attempt:
+    """One recorded attempt (a RoboMimic demo) and what it did."""
+
+    role: str  # SUCCESS or FAILURE
+    states: np.ndarray  # [T, S] simulator state before each action
+    actions: np.ndarray  # [T, 7]
+    rewards: np.ndarray  # [T] sparse: 1.0 where the task is solved after the action
+    dones: np.ndarray  # [T] 1 at the last step of a success
+    obs: dict[str, np.ndarray]  # key -> [T, d] observation before each action
+    next_obs: dict[str, np.ndarray]  # key -> [T, d] observation after each action
+    fork: int  # step whose progress first reaches the plan's threshold (-1: never)
+    failure_mode: str  # "" for successes
+    behaved: bool  # a success that ends solved / a failure that failed as its mode intends
+    timed_out: bool
+    phases: list[str] = field(default_factory=list)  # the expert's phase name per step (diagnostics only)
+    notes: dict = field(default_factory=dict)  # the failure behaviour's own draws (diagnostics only)
+
+    @property
+    def length(self) -> int:
+        return int(self.actions.shape[0])
+
+
+def run_attempt(
+    env,
+    init_state: np.ndarray,
+    scene: ex.Scene,
+    plan: ForkPlan,
+    rng: np.random.Generator,
+    *,
+    role: str,
+    max_steps: int = 350,
+) -> Attempt:
+    """Run the expert from `init_state`. A success follows `decide` throughout and stops a few steps after the
+    task is solved; a failure switches to the plan's failure behaviour at its fork and stops when that ends.
+    The fork step is recorded in both roles from the same progress threshold."""
+    style = ex.Style.draw(rng)
+    extra_after_success = int(rng.integers(1, 6))
+    behaviour_rng = np.random.default_rng(rng.integers(2**63))
+    obs = lowdim_obs(reset_to(env, init_state))
+    start = ex.Start.from_view(ex.View.from_obs(obs))
+    spec = plan.spec
+
+    states, actions, rewards, obs_seq, next_seq, phases, trace = [], [], [], [], [], [], []
+    fork, behaviour, solved_at, timed_out = -1, None, None, True
+    for t in range(max_steps):
+        view = ex.View.from_obs(obs)
+        trace.append(view)
+        if fork < 0:
+            progress = ex.progress(spec.progress, view, scene, start)
+            if progress is not None and progress >= plan.threshold:
+                fork = t
+                if role == FAILURE:
+                    behaviour = spec.behaviour(scene, style, behaviour_rng)
+        if behaviour is not None:
+            decision = behaviour.act(view)
+            action = ex.to_action(view, decision, behaviour.style, rng)
+        else:
+            decision = ex.decide(view, scene, style)
+            action = ex.to_action(view, decision, style, rng)
+        states.append(sim_state(env))
+        obs_seq.append(obs)
+        actions.append(action)
+        phases.append(decision.phase)
+        obs = lowdim_obs(env.step(action)[0])
+        next_seq.append(obs)
+        solved = is_success(env)
+        rewards.append(1.0 if solved else 0.0)
+        if solved and solved_at is None:
+            solved_at = t
+        if role == SUCCESS and solved_at is not None and t >= solved_at + extra_after_success:
+            timed_out = False
+            break
+        if behaviour is not None and behaviour.finished(ex.View.from_obs(obs)):
+            timed_out = False
+            break
+
+    final = ex.View.from_obs(obs)
+    rewards = np.asarray(rewards)  # [T]
+    if role == SUCCESS:
+        behaved = not timed_out and bool(rewards[-1] > 0) and is_success(env)
+    else:
+        behaved = (
+            not timed_out
+            and behaviour is not None
+            and not rewards.any()
+            and behaviour.failed_as_intended(final, trace + [final])
+        )
+    dones = np.zeros(len(actions), dtype=np.int64)  # [T]
+    if role == SUCCESS:
+        dones[-1] = 1
+    return Attempt(
+        role=role,
+        states=np.stack(states),
+        actions=np.stack(actions),
+        rewards=rewards,
+        dones=dones,
+        obs={k: np.stack([o[k] for o in obs_seq]) for k in LOWDIM_KEYS},
+        next_obs={k: np.stack([o[k] for o in next_seq]) for k in LOWDIM_KEYS},
+        fork=fork,
+        failure_mode=plan.mode if role == FAILURE else "",
+        behaved=behaved,
+        timed_out=timed_out,
+        phases=phases,
+        notes={k: v for k, v in (behaviour.notes.items() if behaviour else ()) if isinstance(v, (int, float, str))},
+    )
