@@ -43,6 +43,8 @@ PLACE_BIAS = np.array([-0.025, -0.035])  # placement point relative to a cell ce
 GRASP_LOW = 0.018  # the eef is low enough to grasp this far above the can centre (it bottoms out at ~0.005)
 ROT_GAIN, ROT_CLIP = 0.5, 0.15  # weak pull toward DOWN_QUAT: stops drift, lets the wrist tilt at the reach edge
 FAILURE_MODES = ("toss", "drop", "wrong_bin", "miss")
+CLEAR_Z = 0.96  # a held can's bottom clears the bin walls once the eef is this high
+WANDER_LEG = 20  # steps per leg of a missed grasp's wandering
 
 
 @dataclass(frozen=True)
@@ -151,7 +153,7 @@ def decide(view: View, scene: Scene, style: Style) -> Decision:
         to_place = np.linalg.norm(eef[:2] - place_xy)
         if to_place < 0.025:
             return Decision(np.array([place_xy[0], place_xy[1], style.release_z]), 1.0, "lower")
-        clear = eef[2] > min(style.carry_z - 0.03, 1.0)  # the can clears the bin walls
+        clear = eef[2] > CLEAR_Z
         if not clear:
             return Decision(np.array([eef[0], eef[1], style.carry_z]), 1.0, "lift")
         return Decision(np.array([place_xy[0], place_xy[1], style.carry_z]), 1.0, "carry")
@@ -279,12 +281,13 @@ class Toss(FailureBehaviour):
             self.notes["aim"] = np.array([self.rng.uniform(-0.25, 0.05), 0.70])
         self.notes["side"] = str(side)
         self.notes["swing_z"] = float(self.rng.uniform(1.05, 1.15))
+        self.notes["tail"] = int(self.rng.integers(6, 11))  # steps recorded after letting go
         self.style = replace(self.style, gain=20.0, max_speed=1.0)  # a fast swing
 
     def act(self, view: View) -> Decision:
         self.steps += 1
         aim = self.notes["aim"]
-        outside = _outside_bins(view.eef[:2], margin=0.04)
+        outside = outside_bins(view.eef[:2], margin=0.04)
         if outside and "released_at" not in self.notes:
             self.notes["released_at"] = self.steps
         grip = -1.0 if "released_at" in self.notes else 1.0
@@ -292,18 +295,18 @@ class Toss(FailureBehaviour):
 
     def finished(self, view: View) -> bool:
         released = self.notes.get("released_at")
-        return released is not None and (self.steps - released >= 12 or view.can[2] < 0.6) or self.steps > 120
+        return released is not None and self.steps - released >= self.notes["tail"] or self.steps > 120
 
     def failed_as_intended(self, final: View, trace: list[View]) -> bool:
-        return "released_at" in self.notes and (final.can[2] < 0.75 or _outside_bins(final.can[:2], margin=0.0))
+        return "released_at" in self.notes and (final.can[2] < 0.75 or outside_bins(final.can[:2], margin=0.0))
 
 
 class Drop(FailureBehaviour):
     """Let go during transport, keep drifting toward the bin a few steps, then stop and hover."""
 
     def setup(self):
-        self.notes["drift"] = int(self.rng.integers(4, 10))
-        self.notes["hover"] = int(self.rng.integers(10, 22))
+        self.notes["drift"] = int(self.rng.integers(3, 9))
+        self.notes["hover"] = int(self.rng.integers(6, 15))
 
     def act(self, view: View) -> Decision:
         self.steps += 1
@@ -365,18 +368,18 @@ class Miss(FailureBehaviour):
             else:
                 return replace(decision, phase="miss")
         goals = self.notes["wander"]
-        leg = min((self.steps - self.notes["closed_at"]) // 25, len(goals) - 1)
+        leg = min((self.steps - self.notes["closed_at"]) // WANDER_LEG, len(goals) - 1)
         return Decision(goals[leg], 1.0, "wander")
 
     def finished(self, view: View) -> bool:
         closed = self.notes.get("closed_at")
-        return (closed is not None and self.steps - closed >= 25 * len(self.notes["wander"])) or self.steps > 200
+        return (closed is not None and self.steps - closed >= WANDER_LEG * len(self.notes["wander"])) or self.steps > 200
 
     def failed_as_intended(self, final: View, trace: list[View]) -> bool:
         return "closed_at" in self.notes and max(v.can[2] for v in trace) < CAN_REST_Z + 0.03
 
 
-def _outside_bins(xy: np.ndarray, margin: float) -> bool:
+def outside_bins(xy: np.ndarray, margin: float) -> bool:
     """True when `xy` lies outside both bins' footprints by more than `margin`."""
     for box in (BIN1_XY, BIN2_XY):
         if np.all((xy > box[:, 0] - margin) & (xy < box[:, 1] + margin)):
