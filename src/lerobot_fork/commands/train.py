@@ -1,5 +1,7 @@
 """`lerobot-fork train ARGS`: LeRobot's `lerobot-train ARGS` with the bc_rnn_gmm policy and robosuite_can
-env registered. Example (robomimic's BC-RNN-GMM settings; the batch size is the trainer's):
+env registered, and delta-timestamp windows gathered from memory (`lerobot_fork.plugins.
+use_cached_window_queries`: same batches, ~10x less data time for low-dim sequence training).
+Example (robomimic's BC-RNN-GMM settings; the batch size is the trainer's):
 
     lerobot-fork train --dataset.repo_id=local/can --dataset.root=DIR --policy.type=bc_rnn_gmm \
         --policy.device=cpu --policy.push_to_hub=false --batch_size=100 --steps=30000 --output_dir=OUT
