@@ -3,7 +3,7 @@ ground truth of generated pairs, kept where robomimic readers ignore it (demo an
 
     data.attrs: env_args (JSON), total (int), lerobot_fork_generator (JSON: seed, version, counts, redraws)
     data/demo_N/
-        attrs: num_samples, model_file (MJCF xml),
+        attrs: num_samples, model_file (MJCF xml, indentation stripped),
                lerobot_fork_pair_id (int), lerobot_fork_role ("success" | "failure"),
                lerobot_fork_true_fork (int step in this demo; -1 if undefined),
                lerobot_fork_failure_mode (str; "" for successes)
@@ -32,6 +32,11 @@ def demo_name(index: int) -> str:
 
 
 COMPRESS_MIN_BYTES = 4096  # smaller arrays stay contiguous: a chunk index costs more than gzip saves
+
+
+def compact_xml(xml: str) -> str:
+    """The MJCF without indentation and blank lines (MJCF has no significant text content): ~8 % smaller."""
+    return "\n".join(line.strip() for line in xml.splitlines() if line.strip())
 
 
 def _dataset(group: h5py.Group, name: str, array: np.ndarray, compression: str | None) -> None:
@@ -68,7 +73,7 @@ def write_demo(
         for key in sorted(observations):
             _dataset(group, key, observations[key], compression)
     demo.attrs["num_samples"] = int(np.asarray(actions).shape[0])
-    demo.attrs["model_file"] = model_xml
+    demo.attrs["model_file"] = compact_xml(model_xml)
     demo.attrs[PAIR_ID_ATTR] = int(pair_id)
     demo.attrs[ROLE_ATTR] = role
     demo.attrs[TRUE_FORK_ATTR] = int(true_fork)
