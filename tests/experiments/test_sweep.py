@@ -1,0 +1,46 @@
+import json
+
+import pytest
+
+from lerobot_fork.data import CAN_PAIRED_SAMPLE
+from lerobot_fork.experiments import lowdim_sweep
+from lerobot_fork.experiments.lowdim_sweep import SweepConfig, run_sweep
+
+
+@pytest.fixture(scope="module")
+def can_sample(tmp_path_factory):
+    from lerobot_fork.datasets.robomimic_convert import convert_robomimic
+
+    root = tmp_path_factory.mktemp("can") / "sample"
+    convert_robomimic(CAN_PAIRED_SAMPLE, "local/can_sample", root)
+    return root
+
+
+@pytest.mark.slow
+def test_smoke_sweep_then_resume_after_a_kill(can_sample, tmp_path, monkeypatch):
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location("sweep_recipe", Path(__file__).parents[2] / "recipes/lowdim_can/sweep.py")
+    recipe = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(recipe)
+    preset = {**recipe.PRESETS["smoke"], "rollouts": 1, "horizon": 20}
+    cfg = SweepConfig(repo_id="local/can_sample", root=str(can_sample), out=str(tmp_path / "sweep"),
+                      train_pairs=(3,), **preset)
+    runs = run_sweep(cfg, log=lambda *_: None)
+    assert sorted(runs.method) == ["BC-success", "CoP-prefix"]
+    out = tmp_path / "sweep"
+    first = json.loads((out / "runs" / "n3_s0_BC-success" / "result.json").read_text())
+    assert first["config"]["steps"] == 4 and first["lerobot_fork_version"] and first["curated"]["dataset_sha256"]
+    assert len(first["train_pair_ids"]) == 3 and len(first["learning_curve"]) == 2
+    for name in ("results.md", "paired.csv", "fig1_success_per_method.png", "learning_curve.png"):
+        assert (out / name).stat().st_size > 0
+
+    # kill: the CoP run lost its result; resuming retrains only that run and keeps the finished one
+    (out / "runs" / "n3_s0_CoP-prefix" / "result.json").unlink()
+    trained = []
+    real_train = lowdim_sweep._train
+    monkeypatch.setattr(lowdim_sweep, "_train", lambda c, d, r, o, s, f: trained.append(r) or real_train(c, d, r, o, s, f))
+    run_sweep(cfg, log=lambda *_: None)
+    assert trained == ["local/n3_s0_CoP-prefix"]
+    assert json.loads((out / "runs" / "n3_s0_BC-success" / "result.json").read_text()) == first
