@@ -62,7 +62,9 @@ class SweepConfig:
     rollouts: int = 50
     horizon: int = 400
     eval_seed: int = 100_000  # rollout seeds are eval_seed + 0 .. rollouts-1, the same for every run
-    workers: int = 2
+    workers: int = 2  # rollout worker processes per run
+    parallel_runs: int = 1  # runs trained and evaluated at once (each with `threads` torch threads)
+    threads: int | None = None  # torch threads of a training run (None: torch's default)
     # learning curve: extra checkpoints of these methods (split seed 0 only), each evaluated with curve_rollouts
     curve_methods: tuple = ("BC-success",)
     curve_points: int = 0
@@ -108,8 +110,11 @@ def _train(cfg: SweepConfig, data_root: Path, repo_id: str, out: Path, seed: int
            f"--log_freq={max(1, min(1000, cfg.steps // 10))}", f"--output_dir={out}", *cfg.extra_train_args]
     t = time.perf_counter()
     log = out.parent / "train.log"
+    env = {**os.environ, "HF_HUB_OFFLINE": "1"}
+    if cfg.threads:
+        env.update(OMP_NUM_THREADS=str(cfg.threads), MKL_NUM_THREADS=str(cfg.threads))
     with open(log, "w") as fh:
-        proc = subprocess.run(cmd, stdout=fh, stderr=subprocess.STDOUT, env={**os.environ, "HF_HUB_OFFLINE": "1"})
+        proc = subprocess.run(cmd, stdout=fh, stderr=subprocess.STDOUT, env=env)
     if proc.returncode != 0:
         raise ForkError(f"training failed (exit {proc.returncode}); see {log}", file=log)
     return time.perf_counter() - t
@@ -134,7 +139,7 @@ def _checkpoints(train_dir: Path) -> list[tuple[int, Path]]:
     return out
 
 
-def run_one(cfg: SweepConfig, n_train: int, seed: int, method: str, log=print) -> dict:
+def run_one(cfg: SweepConfig, n_train: int, seed: int, method: str) -> dict:
     from lerobot_fork.core import split_pairs
     from lerobot_fork.curation.curate import CurateConfig, curate
 
@@ -195,10 +200,22 @@ def run_sweep(cfg: SweepConfig, log=print) -> pd.DataFrame:
     out.mkdir(parents=True, exist_ok=True)
     (out / "sweep_config.json").write_text(json.dumps(asdict(cfg), indent=1))
     plan = [(n, s, m) for n in cfg.train_pairs for s in cfg.split_seeds for m in cfg.methods]
+    if cfg.parallel_runs > 1:
+        import concurrent.futures
+        import multiprocessing
+
+        with concurrent.futures.ProcessPoolExecutor(cfg.parallel_runs, mp_context=multiprocessing.get_context("spawn")) as pool:
+            futures = {pool.submit(run_one, cfg, n, s, m): run_id(n, s, m) for n, s, m in plan}
+            for k, fut in enumerate(concurrent.futures.as_completed(futures)):
+                r = fut.result()
+                log(f"[{k + 1}/{len(plan)}] {futures[fut]}: success {r['success']:.2f} ({r['rollouts']} rollouts), "
+                    f"{r['seconds']['total']:.0f} s")
+                write_outputs(cfg)
+        return collect_runs(out)
     for k, (n, s, m) in enumerate(plan):
         done = (out / "runs" / run_id(n, s, m) / "result.json").is_file()
         log(f"[{k + 1}/{len(plan)}] {run_id(n, s, m)}{' (done)' if done else ''}")
-        r = run_one(cfg, n, s, m, log)
+        r = run_one(cfg, n, s, m)
         log(f"    success {r['success']:.2f} ({r['rollouts']} rollouts), {r['seconds']['total']:.0f} s")
         write_outputs(cfg)
     return collect_runs(out)
