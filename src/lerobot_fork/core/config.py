@@ -1,5 +1,5 @@
-"""Every knob of the fork miner, with the paper's defaults (Sec. III-C, Appendix B), and the named presets
-of the paper's Tables XI and XIII."""
+"""Every knob of the fork miner, with the paper's defaults (Sec. III-C, Appendix B), the named presets
+of the paper's Tables XI and XIII, and the divergence-onset presets of docs/fork_accuracy.md."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 from lerobot_fork.errors import ForkError
 
 ALIGNMENTS = ("time", "dtw")
-SELECTIONS = ("earliest", "argmax_candidate", "argmax")
+SELECTIONS = ("earliest", "argmax_candidate", "argmax", "onset")
 DTW_STEPS = ("slope2", "symmetric")
 
 
@@ -31,6 +31,10 @@ class MinerConfig:
     use_action: bool = True  # score factor d_a
     use_state: bool = True  # score factor exp(-d_o / sigma_o) (the "current-state gate")
     use_future: bool = True  # score factor sigmoid((d_+ - m_+) / mad_+)
+    # Not in the paper (docs/fork_accuracy.md). Left at their defaults they change nothing, not even hash().
+    obs_dims: tuple[int, ...] | None = None  # observation columns the miner reads (alignment and signals); None = all
+    onset_threshold: float = 1.5  # selection "onset": divergence level (z-units of the pair) that counts as diverged
+    onset_run: int = 3  # selection "onset": ... once it stays above onset_threshold for this many aligned frames
 
     def __post_init__(self):
         if self.chunk < 1 or self.future < 0 or self.smooth_width < 1 or self.min_prefix < 0:
@@ -49,6 +53,14 @@ class MinerConfig:
             raise ForkError(f"dtw_radius must be >= 0, got {self.dtw_radius}")
         if not (self.use_action or self.use_state or self.use_future):
             raise ForkError("at least one score term (use_action, use_state, use_future) must be on")
+        if self.obs_dims is not None:
+            dims = tuple(self.obs_dims)
+            if not dims or len(set(dims)) != len(dims) or any(int(d) != d or d < 0 for d in dims):
+                raise ForkError(f"obs_dims must be distinct non-negative column indices or None, got {self.obs_dims}")
+            object.__setattr__(self, "obs_dims", tuple(int(d) for d in dims))  # a list from a CLI becomes hashable
+        if not self.onset_threshold > 0 or self.onset_run < 1:
+            raise ForkError(f"onset_threshold > 0 and onset_run >= 1 required, got {self.onset_threshold}, "
+                            f"{self.onset_run}")
 
     @property
     def min_length(self) -> int:
@@ -62,9 +74,17 @@ class MinerConfig:
         return dataclasses.asdict(self)
 
     def hash(self) -> str:
-        """Stable short hash of every knob, recorded beside curated data."""
-        blob = json.dumps(self.to_dict(), sort_keys=True).encode()
+        """Stable short hash of every knob, recorded beside curated data. Knobs added after the paper's set
+        (`_LATER_KNOBS`) enter only when they differ from their defaults, so older hashes stay valid."""
+        d = self.to_dict()
+        for name, default in _LATER_KNOBS.items():
+            if d[name] == default:
+                del d[name]
+        blob = json.dumps(d, sort_keys=True).encode()
         return hashlib.sha256(blob).hexdigest()[:12]
+
+
+_LATER_KNOBS = {"obs_dims": None, "onset_threshold": 1.5, "onset_run": 3}
 
 
 @dataclass(frozen=True)
@@ -118,6 +138,37 @@ PRESETS: dict[str, Preset] = {
         "Score = sigmoid((d_+ - m_+)/mad_+), monotone in d_+ (Table XIII 'Future state only').",
     ),
 }
+
+
+# Divergence onset (docs/fork_accuracy.md): align by DTW, then walk back from the first frame where the
+# z-scored state distance stays above onset_threshold to where it last stopped rising. chunk = 1 and
+# future = 0 let the valid range cover every aligned frame (a failure that ends 13 frames after its fork
+# keeps its fork inside it); d_a and d_+ are still computed for reports but do not select.
+_ONSET = _PAPER.replace(selection="onset", align="dtw", chunk=1, future=0, smooth_width=1)
+
+# Columns of the 23-D low-dim Can state as `lerobot-fork convert robomimic` writes it (observation.state =
+# eef_pos 0-2, eef_quat 3-6, gripper_qpos 7-8; observation.environment_state = robosuite 1.5 `object`:
+# can-to-eef pos 9-11, can-to-eef quat 12-15, can pos 16-18, can quat 19-22): positions and finger opening,
+# no quaternions (the can-to-eef quaternion flips sign between q and -q from one frame to the next).
+CAN_LOWDIM_POSITION_DIMS = (0, 1, 2, 7, 8, 9, 10, 11, 16, 17, 18)
+
+PRESETS.update({
+    "onset": Preset(
+        _ONSET,
+        "Divergence onset on every observation column: DTW alignment (z-scored observations, radius 25); "
+        "divergence = z-scored aligned state distance; fork = the last frame where it was still rising before "
+        "it first stays above 1.5 for 3 frames. Not in the paper.",
+    ),
+    "onset_can": Preset(
+        _ONSET.replace(obs_dims=CAN_LOWDIM_POSITION_DIMS),
+        "onset on the Can low-dim positions and finger opening only (CAN_LOWDIM_POSITION_DIMS: quaternions "
+        "dropped). Needs the 23-D Can state layout. Not in the paper.",
+    ),
+})
+
+# The preset a caller gets when it names none. It stays "paper" until the lead switches it
+# (docs/fork_accuracy.md has the numbers that decide).
+DEFAULT_PRESET = "paper"
 
 
 def get_preset(name: str, **overrides) -> MinerConfig:

@@ -5,13 +5,15 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import math
+
 import numba
 import numpy as np
 
-from lerobot_fork.core.align import dtw_map_nb
+from lerobot_fork.core.align import dtw_map_nb, zscore_pair
 from lerobot_fork.core.config import MinerConfig
 from lerobot_fork.core.score import fork_score_scaled, quantile_sorted, smooth
-from lerobot_fork.core.select import SELECTION_CODES, candidate_mask_sorted, select_fork
+from lerobot_fork.core.select import ONSET, SELECTION_CODES, candidate_mask_sorted, onset_index, select_fork
 from lerobot_fork.core.signals import fork_signals, valid_length
 from lerobot_fork.errors import ForkError
 
@@ -47,12 +49,33 @@ class PairFork:
 
 
 @numba.njit(cache=True)
-def _mine_one(os_, as_, of_, af_, jmap, chunk, future, width, qs, qo, qp, rule, use_a, use_s, use_f):
+def _divergence(os_, of_, jmap, n):
+    """[n] distance of the aligned frames in the pair's z-scored observations (align.zscore_pair)."""
+    xs, xf = zscore_pair(os_, of_)
+    e = np.empty(n)
+    for i in range(n):
+        j = jmap[i]
+        s = 0.0
+        for k in range(xs.shape[1]):
+            t = xs[i, k] - xf[j, k]
+            s += t * t
+        e[i] = math.sqrt(s)
+    return e
+
+
+@numba.njit(cache=True)
+def _mine_one(os_, as_, of_, af_, jmap, chunk, future, width, qs, qo, qp, rule, use_a, use_s, use_f,
+              onset_thr, onset_run):
     n = valid_length(jmap, os_.shape[0], of_.shape[0], chunk, future)
     d_o, d_a, d_p = fork_signals(os_, as_, of_, af_, jmap, n, chunk, future)
     if n == 0:
         e = np.zeros(0)
         return n, d_o, d_a, d_p, e, e, np.zeros(0, np.bool_), -1, False
+    if rule == ONSET:  # score = z-scored state divergence; candidates = frames above the threshold
+        raw = _divergence(os_, of_, jmap, n)
+        sm = smooth(raw, width)
+        idx, fallback = onset_index(sm, onset_thr, onset_run)
+        return n, d_o, d_a, d_p, raw, sm, sm > onset_thr, idx, fallback
     so, sp = np.sort(d_o), np.sort(d_p)
     m = quantile_sorted(sp, 0.5)
     mad = np.median(np.abs(d_p - m))
@@ -74,7 +97,7 @@ def _time_map_nb(ts, tf):
 
 @numba.njit(cache=True)
 def _mine_batch(obs_s, act_s, obs_f, act_f, off_s, off_f, use_dtw, radius, slope2, chunk, future, width,
-                qs, qo, qp, rule, use_a, use_s, use_f,
+                qs, qo, qp, rule, use_a, use_s, use_f, onset_thr, onset_run,
                 jmaps, d_o, d_a, d_p, raw, sm, mask, n_out, idx_out, fb_out):
     for k in range(off_s.shape[0] - 1):
         a, b, c, d = off_s[k], off_s[k + 1], off_f[k], off_f[k + 1]
@@ -82,7 +105,8 @@ def _mine_batch(obs_s, act_s, obs_f, act_f, off_s, off_f, use_dtw, radius, slope
         jm = dtw_map_nb(os_, of_, radius, slope2) if use_dtw else _time_map_nb(b - a, d - c)
         jmaps[a:b] = jm
         n, x0, x1, x2, x3, x4, x5, idx, fb = _mine_one(os_, act_s[a:b], of_, act_f[c:d], jm, chunk, future,
-                                                        width, qs, qo, qp, rule, use_a, use_s, use_f)
+                                                        width, qs, qo, qp, rule, use_a, use_s, use_f,
+                                                        onset_thr, onset_run)
         d_o[a:a + n] = x0
         d_a[a:a + n] = x1
         d_p[a:a + n] = x2
@@ -199,6 +223,13 @@ def mine_packed(obs_s, act_s, obs_f, act_f, len_s, len_f, config: MinerConfig = 
     pair_ids = list(range(len(ts))) if pair_ids is None else list(pair_ids)
     flat_in = [np.ascontiguousarray(x, np.float64) for x in (obs_s, act_s, obs_f, act_f)]
     flat_in = [x[:, None] if x.ndim == 1 else x for x in flat_in]
+    if config.obs_dims is not None:
+        dim = flat_in[0].shape[1]
+        if max(config.obs_dims) >= dim:
+            raise ForkError(f"obs_dims {config.obs_dims} name columns beyond the {dim} observation columns",
+                            key="obs_dims")
+        cols = np.asarray(config.obs_dims, np.int64)
+        flat_in[0], flat_in[2] = (np.ascontiguousarray(flat_in[r][:, cols]) for r in (0, 2))
     if not checked:
         if not (len(ts) == len(tf) == len(pair_ids)) or len(ts) == 0:
             raise ForkError(f"need as many success lengths, failure lengths and pair ids, got {len(ts)}, "
@@ -226,7 +257,8 @@ def mine_packed(obs_s, act_s, obs_f, act_f, len_s, len_f, config: MinerConfig = 
     _mine_batch(*flat_in, off_s, off_f, config.align == "dtw", config.dtw_radius, config.dtw_step == "slope2",
                 config.chunk, config.future, config.smooth_width, _q(config.score_quantile),
                 _q(config.state_quantile), _q(config.future_quantile), SELECTION_CODES[config.selection],
-                config.use_action, config.use_state, config.use_future, jmaps, *sig, mask, n_valid, idx, fallback)
+                config.use_action, config.use_state, config.use_future, float(config.onset_threshold),
+                int(config.onset_run), jmaps, *sig, mask, n_valid, idx, fallback)
     if (n_valid == 0).any():
         k = int(np.argmax(n_valid == 0))
         raise ForkError(f"pair {pair_ids[k]}: no aligned index leaves room for the action chunk and the "
