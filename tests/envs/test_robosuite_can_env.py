@@ -5,7 +5,7 @@ import pytest
 import torch
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
 
-from lerobot_fork.envs import RobosuiteCanEnv, RobosuiteCanEnvConfig, load_env_args
+from lerobot_fork.envs import RobosuiteCanEnv, RobosuiteCanEnvConfig, dataset_observation, load_env_args
 from lerobot_fork.errors import ForkError
 from lerobot_fork.sim.robosuite_can import default_env_args, is_success, lowdim_obs, reset_to
 
@@ -159,6 +159,7 @@ def test_env_config_maps_env_keys_to_the_dataset_features():
         "environment_state": (14,),
     }
     assert cfg.gym_kwargs["env_args"] is None and cfg.gym_kwargs["horizon"] == 400
+    assert cfg.gym_kwargs["recompute_obs"] is False
 
 
 # ----------------------------------------------------------------------------- simulation
@@ -188,8 +189,14 @@ def test_env_from_1_4_args_is_seeded_and_maps_observations(tmp_path):
 
         rng = np.random.default_rng(0)
         for t in range(5):
-            _, _, terminated, truncated, info = env.step(rng.uniform(-1, 1, 7))
+            obs, _, terminated, truncated, info = env.step(rng.uniform(-1, 1, 7))
             assert not terminated and truncated == (t == 4) and info["is_success"] is False
+            # robosuite's step observations (robomimic's rollout view) lag the post-step state by a little
+            recomputed = dataset_observation(env._observe())
+            assert 1e-5 < np.abs(obs["agent_pos"] - recomputed["agent_pos"]).max() < 0.02
+        env.recompute_obs = True
+        obs, *_ = env.step(rng.uniform(-1, 1, 7))
+        assert np.array_equal(obs["agent_pos"], dataset_observation(env._observe())["agent_pos"])
         assert env.render().shape == (16, 16, 3)
     finally:
         env.close()

@@ -28,6 +28,9 @@ class RobosuiteCanEnvConfig(EnvConfig):
     env_args_path: str | None = None
     # End the episode as soon as the task succeeds (robomimic's terminate_on_success).
     terminate_on_success: bool = True
+    # After each step, recompute observations from the simulator state (RoboMimic dataset convention)
+    # instead of using robosuite's step observations (robomimic's rollout convention; a few mm apart).
+    recompute_obs: bool = False
     # Camera for videos (e.g. "agentview"); rendering costs ~10x the physics. None: black 16x16 frames.
     render_camera: str | None = None
     # Rendered frame size (square) when render_camera is set.
@@ -58,6 +61,7 @@ class RobosuiteCanEnvConfig(EnvConfig):
             "env_args": load_env_args(self.env_args_path) if self.env_args_path else None,
             "horizon": self.episode_length,
             "terminate_on_success": self.terminate_on_success,
+            "recompute_obs": self.recompute_obs,
             "render_camera": self.render_camera,
             "render_size": self.render_size,
         }

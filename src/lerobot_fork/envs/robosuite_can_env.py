@@ -4,8 +4,11 @@ Built from a dataset's robomimic-style env_args (`lerobot_fork.sim.robosuite_can
 controller configs converted, lite_physics=False). Observations use the LeRobot dataset's layout:
     agent_pos          [9]  robot0_eef_pos 3, robot0_eef_quat 4, robot0_gripper_qpos 2: observation.state
     environment_state  [14] robomimic "object" (robosuite 1.5 order): observation.environment_state
-Observations are computed from the simulator state after each reset and step, so observation t is a
-function of state t exactly as in RoboMimic datasets (see `_observe`).
+Observations: after a step, what robosuite's step() returns, as robomimic's rollouts and this project's
+scripted generator see them (`recompute_obs=True` recomputes them from the simulator state instead, as
+RoboMimic's `dataset_states_to_obs` does: they differ by a few mm, robosuite samples observables during
+the physics substeps). After a reset they are always recomputed from the state: what robosuite's reset()
+returns has zeros in the object-to-eef half of "object" (robomimic's run_trained_agent re-reads them too).
 Action: 7-D OSC_POSE delta in [-1, 1]. Success is `env._check_success()`, reported as `info["is_success"]`;
 the episode terminates on success and is truncated at the horizon (400).
 
@@ -100,12 +103,14 @@ class RobosuiteCanEnv(gym.Env):
         env_args: dict | None = None,
         horizon: int = DEFAULT_HORIZON,
         terminate_on_success: bool = True,
+        recompute_obs: bool = False,
         render_camera: str | None = None,
         render_size: int = 128,
         render_mode: str = "rgb_array",
     ):
         super().__init__()
         self.horizon, self.terminate_on_success = horizon, terminate_on_success
+        self.recompute_obs = recompute_obs
         self.render_camera, self.render_mode = render_camera, render_mode
         self.env = make_can_env(
             env_args,
@@ -144,8 +149,10 @@ class RobosuiteCanEnv(gym.Env):
 
     def step(self, action):
         action = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
-        _, reward, _, _ = self.env.step(action)
-        raw = self._raw_obs = self._observe()
+        raw, reward, _, _ = self.env.step(action)
+        if self.recompute_obs:
+            raw = self._observe()
+        self._raw_obs = raw
         self._t += 1
         success = is_success(self.env)
         terminated = bool(success and self.terminate_on_success)
@@ -153,10 +160,7 @@ class RobosuiteCanEnv(gym.Env):
         return dataset_observation(raw), float(reward), terminated, truncated, {"is_success": success}
 
     def _observe(self) -> dict:
-        """Observations computed from the current simulator state, as RoboMimic's datasets hold them
-        (`dataset_states_to_obs` recomputes each obs from its state with `reset_to`). What robosuite's
-        reset() returns has zeros in the object-to-eef part of "object", and what step() returns differs
-        from the post-step state by a few mm (observables are sampled during the physics substeps)."""
+        """Observations computed from the current simulator state (as robomimic's `reset_to` returns)."""
         self.env.sim.forward()
         return self.env._get_observations(force_update=True)
 
