@@ -8,7 +8,9 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 from lerobot_fork.cli import main as cli_main
 from lerobot_fork.core import get_preset, mine_pair
+from lerobot_fork.core.quaternions import continuous_quaternions
 from lerobot_fork.core.rules import RULES
+from lerobot_fork.curation.observations import quaternion_columns
 from lerobot_fork.curation.curate import CurateConfig, curate
 from lerobot_fork.errors import ForkError
 
@@ -53,14 +55,17 @@ def test_metadata_equals_core_and_frames_are_prefixes(planted_dataset, tmp_path)
     out = tmp_path / "out"
     curate(repo, root, "local/out", out, CurateConfig(rule="cop_prefix", align="dtw"), progress=False)
     table = pd.read_parquet(out / "meta" / "lerobot_fork_truncation.parquet")
-    _, obs, act = _columns(root, repo)
-    cur, cobs, cact = _columns(out, "local/out")
+    ds, obs, act = _columns(root, repo)
+    _, cobs, cact = _columns(out, "local/out")
+    starts = quaternion_columns(ds, json.loads((root / "meta" / "lerobot_fork.json").read_text()))
+    assert starts == [3, 12, 19]  # robot0_eef_quat, object to-eef quat, object quat (robosuite 1.5 order)
+    mined = [continuous_quaternions(o, starts) for o in obs]
     cfg = get_preset("paper").replace(align="dtw")
     side = json.loads((out / "meta" / "lerobot_fork.json").read_text())["episodes"]
     for pid, group in table.groupby("pair_id"):
         s = int(group[group.role == "success"].episode_index.iloc[0])
         f = int(group[group.role == "failure"].episode_index.iloc[0])
-        fork = mine_pair(obs[s], act[s], obs[f], act[f], cfg)
+        fork = mine_pair(mined[s], act[s], mined[f], act[f], cfg)
         row = group[group.role == "failure"].iloc[0]
         assert (row.tau_s, row.tau_f, row.keep_len) == (fork.tau_s, fork.tau_f, fork.keep_len)
         assert row.config_hash == cfg.hash()

@@ -33,6 +33,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--encoder-weights", default=None, help="local weights file of the encoder")
     p.add_argument("--cameras", nargs="+", default=None, help="camera feature keys to encode (default: all)")
     p.add_argument("--device", default="cpu")
+    p.add_argument("--no-quaternion-continuity", action="store_true",
+                   help="mine on the raw quaternion columns (default: sign-continuous where the adapter declares them)")
     p.add_argument("--format", choices=["lerobot", "robomimic"], default="lerobot",
                    help="robomimic: also write a truncated HDF5 copy with one filter key per rule")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output")
@@ -45,7 +47,8 @@ def run(args) -> int:
     config = CurateConfig(rule=args.rule, preset=args.preset, align=args.align, seed=args.seed,
                           max_pair_distance=args.max_pair_distance, on_bad_pair=args.on_bad_pair, space=args.space,
                           encoder=args.encoder, encoder_weights=args.encoder_weights,
-                          cameras=tuple(args.cameras) if args.cameras else None, device=args.device)
+                          cameras=tuple(args.cameras) if args.cameras else None, device=args.device,
+                          quaternion_continuity=not args.no_quaternion_continuity)
     rules = ROBOMIMIC_RULES if args.format == "robomimic" else None
     result = curate(args.repo_id, args.root, args.output_repo_id, args.output_root, config,
                     overwrite=args.overwrite, report=not args.no_report, robomimic_rules=rules)

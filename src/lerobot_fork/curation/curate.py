@@ -41,6 +41,7 @@ class CurateConfig:
     cameras: tuple | None = None
     device: str = "cpu"
     train_pairs: tuple | None = None  # only these pair ids enter the curated set (None = all)
+    quaternion_continuity: bool = True  # state space: make the adapter's quaternion blocks sign-continuous
 
     def miner(self) -> MinerConfig:
         config = get_preset(self.preset)
@@ -64,7 +65,8 @@ def curate(repo_id: str, root: Path, output_repo_id: str, output_root: Path, con
 
     from lerobot_fork.datasets.lerobot_writer import write_lerobot_dataset
     from lerobot_fork.datasets.sidecar import read_sidecar, write_sidecar
-    from lerobot_fork.latent.observation_space import episode_actions, episode_observations, open_dataset
+    from lerobot_fork.curation.observations import mining_arrays
+    from lerobot_fork.latent.observation_space import open_dataset
 
     root, output_root = Path(root), Path(output_root)
     if output_root.resolve() == root.resolve() or output_root.resolve().is_relative_to(root.resolve()):
@@ -82,10 +84,9 @@ def curate(repo_id: str, root: Path, output_repo_id: str, output_root: Path, con
     ep_pairs = pair_episodes(records, file=root / "meta" / "lerobot_fork.json",
                              max_distance=config.max_pair_distance)
 
-    obs = episode_observations(dataset, episode_indices=None, space=config.space, encoder=config.encoder,
-                               encoder_weights=config.encoder_weights, cameras=config.cameras, device=config.device,
-                               progress=progress)
-    act = episode_actions(dataset, list(range(len(records))))
+    obs, act = mining_arrays(dataset, sidecar, space=config.space, encoder=config.encoder,
+                             encoder_weights=config.encoder_weights, cameras=config.cameras, device=config.device,
+                             quaternion_continuity=config.quaternion_continuity, progress=progress)
     usable, skipped = [], {}
     for pid, s, f, dist in ep_pairs.pairs:
         reason = _unusable(obs[s], obs[f], miner)

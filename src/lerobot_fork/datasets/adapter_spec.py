@@ -36,6 +36,7 @@ _OPTIONAL = {
     "dims": (dict, {}),
     "column_names": (dict, {}),
     "pairing": ((dict, type(None)), None),
+    "quaternions": (dict, {}),  # source key -> start columns of its 4-column quaternion blocks
 }
 
 
@@ -61,6 +62,7 @@ class AdapterSpec:
     robot_type: str | None = None
     description: str = ""
     path: Path | None = None  # the file the spec was read from
+    quaternions: dict[str, tuple[int, ...]] = None  # source key -> start columns of 4-column quaternion blocks
 
 
 def adapter_dirs() -> list[Path]:
@@ -140,6 +142,14 @@ def parse_adapter_spec(raw: dict, *, path: Path | None = None) -> AdapterSpec:
             )
         column_names[source] = tuple(names)
 
+    for source, starts in values["quaternions"].items():
+        dim = values["dims"].get(source)
+        if not isinstance(starts, list) or not all(
+            isinstance(c, int) and not isinstance(c, bool) and c >= 0 and (dim is None or c + 4 <= dim) for c in starts
+        ):
+            raise ForkError("quaternion block starts must be column indices with 4 columns to spare",
+                            file=where, key=f"quaternions.{source}")
+
     success = values["success"]
     rule = success.get("rule")
     if rule not in SUCCESS_RULES:
@@ -183,6 +193,7 @@ def parse_adapter_spec(raw: dict, *, path: Path | None = None) -> AdapterSpec:
         robot_type=values["robot_type"],
         description=values["description"],
         path=path,
+        quaternions={k: tuple(v) for k, v in values["quaternions"].items()},
     )
 
 

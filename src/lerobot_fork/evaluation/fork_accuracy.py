@@ -30,13 +30,16 @@ def summarize_errors(errors: np.ndarray) -> dict:
 
 
 def evaluate_forks(repo_id: str, root: Path, presets=("paper",), aligns=("time", "dtw"), *, space="state",
-                   encoder=None, encoder_weights=None, cameras=None, device="cpu", progress=True) -> ForkAccuracy:
+                   encoder=None, encoder_weights=None, cameras=None, device="cpu", quaternion_continuity=True,
+                   progress=True) -> ForkAccuracy:
+    from lerobot_fork.curation.observations import mining_arrays
     from lerobot_fork.datasets.sidecar import read_sidecar
-    from lerobot_fork.latent.observation_space import episode_actions, episode_observations, open_dataset
+    from lerobot_fork.latent.observation_space import open_dataset
 
     root = Path(root)
     dataset = open_dataset(root, repo_id)
-    records = read_sidecar(root)["episodes"]
+    sidecar = read_sidecar(root)
+    records = sidecar["episodes"]
     pairs = pair_episodes(records, file=root / "meta" / "lerobot_fork.json").pairs
     truth = [(pid, s, f) for pid, s, f, _ in pairs if records[f].get("true_fork") is not None
              and records[f]["true_fork"] >= 0]
@@ -44,9 +47,9 @@ def evaluate_forks(repo_id: str, root: Path, presets=("paper",), aligns=("time",
         raise ForkError("no failure episode carries a true fork (sidecar key true_fork); generate the data with "
                         "`lerobot-fork generate can-paired` and convert it", file=root / "meta" / "lerobot_fork.json",
                         key="true_fork")
-    obs = episode_observations(dataset, space=space, encoder=encoder, encoder_weights=encoder_weights,
-                               cameras=cameras, device=device, progress=progress)
-    act = episode_actions(dataset, list(range(len(records))))
+    obs, act = mining_arrays(dataset, sidecar, space=space, encoder=encoder, encoder_weights=encoder_weights,
+                             cameras=cameras, device=device, quaternion_continuity=quaternion_continuity,
+                             progress=progress)
     arrays = [(obs[s], act[s], obs[f], act[f]) for _, s, f in truth]
     rows = []
     for preset in presets:
@@ -55,7 +58,8 @@ def evaluate_forks(repo_id: str, root: Path, presets=("paper",), aligns=("time",
             forks = mine_pairs(arrays, config, [pid for pid, _, _ in truth])
             for k, (pid, s, f) in enumerate(truth):
                 true = int(records[f]["true_fork"])
-                rows.append({"preset": preset, "align": align, "space": space, "pair_id": int(pid),
+                rows.append({"preset": preset, "align": align, "space": space,
+                         "quaternion_continuity": quaternion_continuity, "pair_id": int(pid),
                              "failure_episode": int(f), "failure_mode": records[f].get("failure_mode") or "unknown",
                              "tf": int(forks.tf[k]), "tau_f": int(forks.tau_f[k]), "true_fork": true,
                              "error": int(forks.tau_f[k]) - true, "fallback": bool(forks.fallback[k])})
