@@ -148,7 +148,7 @@ def test_labels_hold_when_the_stored_states_are_replayed(paired_file):
             if t["failure_mode"] == "toss":
                 assert can_z[: t["true_fork"] + 1].max() > ex.CAN_REST_Z + 0.04  # grasped and lifted by the fork
                 final_can = demo["next_obs/object"][-1, 7:10]
-                assert ex.outside_bins(final_can[:2], margin=0.0) or final_can[2] < 0.8  # thrown out of the bins
+                assert ex.outside_bins(final_can[:2], margin=0.0) and final_can[2] < ex.CAN_GONE_Z  # thrown out
             if t["failure_mode"] == "miss":
                 assert demo["next_obs/object"][:, 9].max() < ex.CAN_REST_Z + 0.03  # never lifted
 

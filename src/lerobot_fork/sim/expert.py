@@ -45,6 +45,7 @@ ROT_GAIN, ROT_CLIP = 0.5, 0.15  # weak pull toward DOWN_QUAT: stops drift, lets 
 FAILURE_MODES = ("toss", "drop", "wrong_bin", "miss")
 CLEAR_Z = 0.96  # a held can's bottom clears the bin walls once the eef is this high
 WANDER_LEG = 20  # steps per leg of a missed grasp's wandering
+CAN_GONE_Z = 0.78  # a can below this (the bin floors are at 0.80-0.82) has left the workspace
 
 
 @dataclass(frozen=True)
@@ -281,7 +282,7 @@ class Toss(FailureBehaviour):
             self.notes["aim"] = np.array([self.rng.uniform(-0.25, 0.05), 0.70])
         self.notes["side"] = str(side)
         self.notes["swing_z"] = float(self.rng.uniform(1.05, 1.15))
-        self.notes["tail"] = int(self.rng.integers(6, 11))  # steps recorded after letting go
+        self.notes["tail"] = int(self.rng.integers(2, 6))  # steps recorded once the can has fallen away
         self.style = replace(self.style, gain=20.0, max_speed=1.0)  # a fast swing
 
     def act(self, view: View) -> Decision:
@@ -290,15 +291,18 @@ class Toss(FailureBehaviour):
         outside = outside_bins(view.eef[:2], margin=0.04)
         if outside and "released_at" not in self.notes:
             self.notes["released_at"] = self.steps
+        if "released_at" in self.notes and "gone_at" not in self.notes and view.can[2] < CAN_GONE_Z:
+            self.notes["gone_at"] = self.steps
         grip = -1.0 if "released_at" in self.notes else 1.0
         return Decision(np.array([aim[0], aim[1], self.notes["swing_z"]]), grip, "toss")
 
     def finished(self, view: View) -> bool:
-        released = self.notes.get("released_at")
-        return released is not None and self.steps - released >= self.notes["tail"] or self.steps > 120
+        gone = self.notes.get("gone_at")
+        return (gone is not None and self.steps - gone >= self.notes["tail"]) or self.steps > 150
 
     def failed_as_intended(self, final: View, trace: list[View]) -> bool:
-        return "released_at" in self.notes and (final.can[2] < 0.75 or outside_bins(final.can[:2], margin=0.0))
+        fallen = final.can[2] < CAN_GONE_Z and not final.can_between_fingers
+        return "gone_at" in self.notes and fallen and outside_bins(final.can[:2], margin=0.0)
 
 
 class Drop(FailureBehaviour):
