@@ -93,7 +93,7 @@ def test_file_has_the_robomimic_low_dim_layout(paired_file):
 
 @pytest.mark.slow
 def test_ground_truth_rewards_and_dones(paired_file):
-    path, stats = paired_file
+    path, _ = paired_file
     truth = read_ground_truth(path)
     assert [t["role"] for t in truth].count("success") == PAIRS
     assert sorted({t["failure_mode"] for t in truth if t["role"] == "failure"}) == sorted(MODES)

@@ -25,8 +25,8 @@ import numpy as np
 
 from lerobot_fork.errors import ForkError
 from lerobot_fork.sim import expert as ex
-from lerobot_fork.sim.robomimic_file import TIMING_ATTR, demo_name, write_demo, write_header, write_masks
 from lerobot_fork.sim.attempt import FAILURE, SUCCESS, Attempt, ForkPlan, run_attempt
+from lerobot_fork.sim.robomimic_file import TIMING_ATTR, demo_name, write_demo, write_header, write_masks
 
 GENERATOR_VERSION = 1
 MAX_ATTEMPT_REDRAWS = 6  # per role and initial state
@@ -64,7 +64,8 @@ def pair_plan(seed: int, pair_index: int, failure_modes: tuple[str, ...]) -> For
 
 
 def reset_seeded(env, init_seed: int) -> np.ndarray:
-    """robosuite draws initial placements from the global numpy / random generators: seed them, reset."""
+    """robosuite draws initial placements from the global numpy / random generators: seed them, reset.
+    (They stay seeded, so anything robosuite draws while stepping is reproducible too.)"""
     from lerobot_fork.sim.robosuite_can import sim_state
 
     np.random.seed(init_seed)
@@ -144,7 +145,7 @@ def _iter_pairs(seed: int, pairs: int, modes: tuple[str, ...], workers: int):
 
 
 def _split(seed: int, pairs: int, valid_fraction: float) -> set[int]:
-    n_valid = int(round(valid_fraction * pairs))
+    n_valid = round(valid_fraction * pairs)
     if valid_fraction > 0 and pairs >= 2:
         n_valid = min(max(n_valid, 1), pairs - 1)
     rng = np.random.default_rng(_seq(seed, 4))
