@@ -310,7 +310,7 @@ class Drop(FailureBehaviour):
 
     def setup(self):
         self.notes["drift"] = int(self.rng.integers(3, 9))
-        self.notes["hover"] = int(self.rng.integers(6, 15))
+        self.notes["hover"] = int(self.rng.integers(18, 32))  # the suffix outlasts the miner's H + Delta = 20
 
     def act(self, view: View) -> Decision:
         self.steps += 1

@@ -44,8 +44,8 @@ def render_demo(env, model_xml: str | None, states: np.ndarray, last_action: np.
         env.reset_from_xml_string(env.edit_model_xml(model_xml))
         _RENDER_XML = model_xml
     cameras = tuple(cameras)
-    seq = [_frames(reset_to(env, s), cameras) for s in states]  # T x {key: [H, W, 3]}
-    reset_to(env, states[-1])
+    seq = [_frames(reset_to(env, s, settle_sensors=False), cameras) for s in states]  # T x {key: [H, W, 3]}
+    reset_to(env, states[-1], settle_sensors=False)
     last = _frames(env.step(np.asarray(last_action))[0], cameras)
     obs = {k: np.stack([f[k] for f in seq]) for k in seq[0]}  # key -> [T, H, W, 3]
     next_obs = {k: np.concatenate([obs[k][1:], last[k][None]]) for k in obs}

@@ -31,7 +31,7 @@ def demo_name(index: int) -> str:
     return f"demo_{index}"
 
 
-COMPRESS_MIN_BYTES = 4096  # smaller arrays stay contiguous: a chunk index costs more than gzip saves
+COMPRESS_MIN_BYTES = 512  # smaller arrays stay contiguous: there a chunk index costs more than gzip saves
 
 
 def compact_xml(xml: str) -> str:

@@ -146,12 +146,15 @@ def sim_state(env) -> np.ndarray:
     return np.array(env.sim.get_state().flatten())
 
 
-def reset_to(env, state: np.ndarray) -> dict:
-    """Set the simulator to a stored flattened state (as robomimic's reset_to) and return fresh observations."""
+def reset_to(env, state: np.ndarray, *, settle_sensors: bool = True) -> dict:
+    """Set the simulator to a stored flattened state (as robomimic's reset_to) and return fresh observations.
+
+    settle_sensors: update the observables twice, because the object-to-eef sensors read the gripper pose
+    from the previous update's cache; pass False where only camera frames matter (saves a render)."""
     env.sim.set_state_from_flattened(np.asarray(state, dtype=np.float64))
     env.sim.forward()
-    # Twice: the object-to-eef sensors read the gripper pose from the previous update's cache.
-    env._get_observations(force_update=True)
+    if settle_sensors:
+        env._get_observations(force_update=True)
     return env._get_observations(force_update=True)
 
 
