@@ -5,8 +5,9 @@
 video features): the same data parquet (one row group per episode, same schema, same file split rule),
 the same meta/episodes parquet (row groups of 10), and meta/info.json, meta/tasks.parquet, meta/stats.json
 through lerobot's `LeRobotDatasetMetadata.create`, `save_episode_tasks`, `write_info`, `write_stats`.
-Per-episode stats come from `lerobot.datasets.compute_stats` and are folded with its `aggregate_stats`
-in the same order as lerobot, so stats.json matches to the bit.
+Per-episode stats are lerobot's `compute_episode_stats` (numeric features through `fast_stats`, its
+bit-identical vectorised form) and are folded with its `aggregate_stats` in the same order as lerobot,
+so stats.json matches to the bit.
 What it skips is the per-frame work (`add_frame` validation, one PNG file per frame, `Dataset.from_dict`
 and `embed_images` per episode) and rewriting info.json and stats.json after every episode.
 
@@ -30,7 +31,6 @@ import pyarrow.parquet as pq
 from lerobot.datasets.compute_stats import (
     aggregate_stats,
     auto_downsample_height_width,
-    compute_episode_stats,
     get_feature_stats,
     sample_indices,
 )
@@ -42,11 +42,13 @@ from lerobot.utils.constants import DEFAULT_FEATURES
 from lerobot.utils.utils import flatten_dict
 from tqdm import tqdm
 
+from lerobot_fork.datasets.fast_stats import numeric_episode_stats
 from lerobot_fork.errors import ForkError
 
 EpisodeArrays = Mapping[str, "np.ndarray | str"]  # {feature key: [T, ...]} plus "task": str
 
 PNG_COMPRESS_LEVEL = 6  # what lerobot's add_frame uses for "image" features
+_NO_NUMERIC_STATS = ("string", "language", "image")
 _SUPPORTED_DTYPES = ("float32", "float64", "int64", "int32", "int16", "int8", "uint8", "bool")
 
 
@@ -373,15 +375,16 @@ def _episode_columns(
 
 
 def _episode_stats(columns: dict[str, np.ndarray], all_features: dict) -> dict[str, dict]:
-    """Per-episode stats keyed in feature order, computed by lerobot's functions."""
+    """Per-episode stats keyed in feature order, as lerobot's compute_episode_stats gives them."""
+    numeric = numeric_episode_stats(
+        {key: columns[key] for key, ft in all_features.items() if ft["dtype"] not in _NO_NUMERIC_STATS}
+    )
     stats = {}
     for key, ft in all_features.items():
-        if ft["dtype"] in ("string", "language"):
-            continue
         if ft["dtype"] == "image":
             stats[key] = image_episode_stats(columns[key], ft)
-        else:
-            stats[key] = compute_episode_stats({key: columns[key]}, {key: ft})[key]
+        elif key in numeric:
+            stats[key] = numeric[key]
     return stats
 
 
