@@ -64,6 +64,7 @@ def use_cached_window_queries() -> None:
         return result
 
     query._lerobot_fork_cached = True
+    query._lerobot_fork_original = original
     DatasetReader._query_hf_dataset = query
 
 

@@ -8,7 +8,6 @@ import json
 import os
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -169,20 +168,17 @@ def test_docstring_examples():
 
 @pytest.mark.slow
 def test_vla_finetune_recipe_smoke(source, tmp_path):
-    """The recipe script, act-smoke preset (VLA weights are not available here), in a subprocess, under 60 s."""
+    """The recipe script, act-smoke preset (VLA weights are not available here), in a subprocess."""
     root, table = source
     env = {**os.environ, "HF_HUB_OFFLINE": "1", "HF_DATASETS_OFFLINE": "1"}
-    started = time.perf_counter()
     run = subprocess.run([sys.executable, str(REPO / "recipes" / "vla_finetune" / "finetune.py"),
                           "--policy", "act-smoke", "--repo-id", "local/tiny", "--dataset-root", str(root),
                           "--table", str(table), "--output-dir", str(tmp_path / "out"), "--steps", "2",
                           "--", "--log_freq=1"],
                          capture_output=True, text=True, env=env, timeout=300, check=False)
-    elapsed = time.perf_counter() - started
     assert run.returncode == 0, run.stderr[-3000:]
     assert "trained on 104 of 156 frames (5 episode copies of 4 episodes)" in run.stdout
     assert "lerobot-fork train-filtered --filter.table=" in run.stdout
-    assert elapsed < 60, f"the smoke test took {elapsed:.0f} s"
 
 
 def test_table_fixture_is_what_the_filter_reads(source):

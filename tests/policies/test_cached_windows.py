@@ -8,7 +8,8 @@ from lerobot_fork.plugins import use_cached_window_queries
 
 
 def test_cached_window_queries_return_what_lerobot_returns(make_config, make_dataset, monkeypatch):
-    original = DatasetReader._query_hf_dataset
+    # lerobot's own method, also when an earlier test in this process already installed the cached one
+    original = getattr(DatasetReader._query_hf_dataset, "_lerobot_fork_original", DatasetReader._query_hf_dataset)
     root = make_dataset(lengths=(15, 12, 9))
     meta = LeRobotDatasetMetadata("local/ds", root=root)
     windows = resolve_delta_timestamps(make_config(), meta)

@@ -15,6 +15,7 @@ ground truth of generated pairs, kept where robomimic readers ignore it (demo an
 from __future__ import annotations
 
 import json
+import re
 
 import h5py
 import numpy as np
@@ -34,8 +35,15 @@ def demo_name(index: int) -> str:
 COMPRESS_MIN_BYTES = 512  # smaller arrays stay contiguous: there a chunk index costs more than gzip saves
 
 
+_CONTENT_TYPE = re.compile(r' content_type="[^"]*"')
+
+
 def compact_xml(xml: str) -> str:
-    """The MJCF without indentation and blank lines (MJCF has no significant text content): ~8 % smaller."""
+    """The MJCF without indentation and blank lines (MJCF has no significant text content): ~8 % smaller.
+    Mesh `content_type` attributes are dropped: MuJoCo's saved XML writes them or not depending on what the
+    process compiled before (seen between a fresh worker and a long-lived test process), which would make the
+    same seed give different files; MuJoCo infers the type from the file extension anyway."""
+    xml = _CONTENT_TYPE.sub("", xml)
     return "\n".join(line.strip() for line in xml.splitlines() if line.strip())
 
 
