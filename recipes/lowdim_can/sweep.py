@@ -1,8 +1,8 @@
 """Low-dimensional reproduction of CoP-Miner's closed-loop result (paper Tables I-III, Fig. 1-2).
 
     # data: 100 generated paired Can demonstrations (failures toss the can, like the real Can Paired)
-    lerobot-fork generate can-paired --pairs 100 --seed 0 --failure-modes toss --out outputs/can100.hdf5
-    lerobot-fork convert robomimic --hdf5 outputs/can100.hdf5 --repo-id local/can100 --root outputs/can100
+    lerobot-fork generate can-paired --pairs 100 --seed 1 --failure-modes toss --out outputs/can_paired_100_toss.hdf5
+    lerobot-fork convert robomimic --hdf5 outputs/can_paired_100_toss.hdf5 --repo-id local/can100 --root outputs/can100
     # sweep (resumable: rerun the same command after a kill)
     python recipes/lowdim_can/sweep.py --preset cpu-small --root outputs/can100 --out outputs/sweep_cpu_small
 
