@@ -9,10 +9,11 @@
 Presets:
   paper      the paper's budget (LSTM 2x400, lr 1e-4, 300 epochs x 100 steps, 50 rollouts, 11 split seeds,
              20/50/80 train pairs); for a GPU (--device cuda).
-  cpu-small  5 methods x 3 split seeds at 80 train pairs in about 2 hours on 2 CPU cores: LSTM 2x128,
-             lr 1e-3, batch 100, 15,000 steps, 50 rollouts; two runs at a time, one torch thread and one
-             rollout process each (small LSTM steps gain little from a second thread); BC-success also gets
-             a learning curve (5 checkpoints, 20 rollouts each) on split seed 0.
+  cpu-small  5 methods x 3 split seeds at 80 train pairs on 2 CPU cores: LSTM 2x128, lr 1e-3, batch 100,
+             9,000 steps, 50 rollouts; two runs at a time, one torch thread and one rollout process each;
+             BC-success also gets a learning curve (3 checkpoints, 20 rollouts each) on split seed 0.
+             9,000 steps: the 15,000-step BC-success learning curve measured here read 0/20 at 3,000,
+             18/20 at 6,000, 20/20 at 9,000, 18/20 at 12,000, 48/50 at 15,000 steps.
   smoke      a few steps and two rollouts, to check the plumbing (tests run it).
 """
 
@@ -29,8 +30,8 @@ PRESETS = {
                   split_seeds=tuple(range(11)), train_pairs=(20, 50, 80), rnn_hidden_dim=400, lr=1e-4,
                   steps=30_000, rollouts=50, curve_points=10),
     "cpu-small": dict(methods=("BC-all", "BC-success", "CoP-prefix", "Midpoint-prefix", "Shuffled-prefix"),
-                      split_seeds=(0, 1, 2), train_pairs=(80,), rnn_hidden_dim=128, lr=1e-3, steps=15_000,
-                      rollouts=50, curve_points=5, curve_rollouts=20, parallel_runs=2, threads=1, workers=1),
+                      split_seeds=(0, 1, 2), train_pairs=(80,), rnn_hidden_dim=128, lr=1e-3, steps=9_000,
+                      rollouts=50, curve_points=3, curve_rollouts=20, parallel_runs=2, threads=1, workers=1),
     "smoke": dict(methods=("BC-success", "CoP-prefix"), split_seeds=(0,), rnn_hidden_dim=16, lr=1e-3, steps=4,
                   batch_size=8, rollouts=2, horizon=30, workers=1, curve_points=2, curve_rollouts=1),
 }
@@ -45,12 +46,15 @@ def main(argv=None):
     ap.add_argument("--methods", nargs="+", choices=list(METHOD_RULES), help="override the preset's methods")
     ap.add_argument("--train-pairs", nargs="+", type=int)
     ap.add_argument("--split-seeds", nargs="+", type=int)
+    ap.add_argument("--steps", type=int, help="override the preset's training steps")
+    ap.add_argument("--curve-points", type=int, help="override the preset's learning-curve checkpoints")
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--workers", type=int, help="rollout worker processes per run")
     ap.add_argument("--parallel-runs", type=int, help="runs at once")
     args = ap.parse_args(argv)
     overrides = {k: tuple(v) if isinstance(v, list) else v for k, v in
                  (("methods", args.methods), ("train_pairs", args.train_pairs), ("split_seeds", args.split_seeds),
+                  ("steps", args.steps), ("curve_points", args.curve_points),
                   ("workers", args.workers), ("parallel_runs", args.parallel_runs)) if v is not None}
     cfg = SweepConfig(repo_id=args.repo_id, root=args.root, out=args.out, device=args.device,
                       **{**PRESETS[args.preset], **overrides}, notes={"preset": args.preset})

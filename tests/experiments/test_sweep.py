@@ -44,3 +44,14 @@ def test_smoke_sweep_then_resume_after_a_kill(can_sample, tmp_path, monkeypatch)
     run_sweep(cfg, log=lambda *_: None)
     assert trained == ["local/n3_s0_CoP-prefix"]
     assert json.loads((out / "runs" / "n3_s0_BC-success" / "result.json").read_text()) == first
+
+
+def test_resume_refuses_a_different_config(tmp_path):
+    from lerobot_fork.errors import ForkError
+
+    a = SweepConfig(repo_id="local/x", root=str(tmp_path / "data"), out=str(tmp_path / "sweep"), steps=10)
+    out = tmp_path / "sweep"
+    out.mkdir()
+    (out / "sweep_config.json").write_text(json.dumps(json.loads(json.dumps(__import__("dataclasses").asdict(a)))))
+    with pytest.raises(ForkError, match=r"another config \(differs in \['steps'\]\)"):
+        run_sweep(SweepConfig(repo_id="local/x", root=str(tmp_path / "data"), out=str(out), steps=20))

@@ -198,7 +198,14 @@ def run_one(cfg: SweepConfig, n_train: int, seed: int, method: str) -> dict:
 def run_sweep(cfg: SweepConfig, log=print) -> pd.DataFrame:
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "sweep_config.json").write_text(json.dumps(asdict(cfg), indent=1))
+    saved = out / "sweep_config.json"
+    config = json.loads(json.dumps(asdict(cfg)))
+    if saved.is_file() and json.loads(saved.read_text()) != config:
+        old = json.loads(saved.read_text())
+        diff = sorted(k for k in set(old) | set(config) if old.get(k) != config.get(k))
+        raise ForkError(f"this sweep folder was started with another config (differs in {diff}); resume with the "
+                        "same settings or use a new --out", file=saved)
+    saved.write_text(json.dumps(config, indent=1))
     plan = [(n, s, m) for n in cfg.train_pairs for s in cfg.split_seeds for m in cfg.methods]
     if cfg.parallel_runs > 1:
         import concurrent.futures
