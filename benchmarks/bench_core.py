@@ -15,10 +15,10 @@ import time
 
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-from lerobot_fork.core import MinerConfig, mine_packed, mine_pairs  # noqa: E402
-from lerobot_fork.core.synthetic import planted_pair  # noqa: E402
+from lerobot_fork.core import MinerConfig, mine_packed, mine_pairs
+from lerobot_fork.core.synthetic import planted_pair
 
 
 def make_pairs(n, seed=0):

@@ -8,7 +8,7 @@ import pytest
 
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
-from lerobot_fork.testing import write_planted_hdf5  # noqa: E402
+from lerobot_fork.testing import write_planted_hdf5
 
 
 @pytest.fixture

@@ -20,7 +20,6 @@ Presets:
 from __future__ import annotations
 
 import argparse
-import dataclasses
 
 from lerobot_fork.experiments.lowdim_sweep import METHOD_RULES, SweepConfig, run_sweep
 

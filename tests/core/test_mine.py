@@ -4,10 +4,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from lerobot_fork.core import MinerConfig, get_preset, mine_pair, mine_pairs
-from lerobot_fork.errors import ForkError
-
 from lerobot_fork.core.synthetic import planted_pair
-
+from lerobot_fork.errors import ForkError
 
 # The paper's rule selects the *earliest* top-quintile candidate, and d_a(i) already sees a divergence H - 1
 # frames before it happens (its chunk a_{i:i+H} looks ahead), so its forks come early, by about a chunk, and

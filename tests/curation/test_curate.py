@@ -10,8 +10,8 @@ from lerobot_fork.cli import main as cli_main
 from lerobot_fork.core import get_preset, mine_pair
 from lerobot_fork.core.quaternions import continuous_quaternions
 from lerobot_fork.core.rules import RULES
-from lerobot_fork.curation.observations import quaternion_columns
 from lerobot_fork.curation.curate import CurateConfig, curate
+from lerobot_fork.curation.observations import quaternion_columns
 from lerobot_fork.errors import ForkError
 
 
@@ -99,7 +99,7 @@ def test_existing_output_refused_without_overwrite(planted_dataset, tmp_path):
 
 
 def test_interrupted_write_leaves_no_output(planted_dataset, tmp_path, monkeypatch):
-    import lerobot_fork.curation.report as report
+    from lerobot_fork.curation import report
 
     _, root, repo = planted_dataset(3)
 

@@ -8,6 +8,19 @@ from lerobot_fork.core.rules import RULES, Curation, FailureFork, apply_rule
 from lerobot_fork.core.splits import split_pairs
 
 __all__ = [
-    "PRESETS", "MinerConfig", "get_preset", "PairFork", "BatchForks", "mine_pair", "mine_pairs", "mine_packed",
-    "PairManifest", "build_pair_manifest", "RULES", "Curation", "FailureFork", "apply_rule", "split_pairs",
+    "PRESETS",
+    "RULES",
+    "BatchForks",
+    "Curation",
+    "FailureFork",
+    "MinerConfig",
+    "PairFork",
+    "PairManifest",
+    "apply_rule",
+    "build_pair_manifest",
+    "get_preset",
+    "mine_packed",
+    "mine_pair",
+    "mine_pairs",
+    "split_pairs",
 ]

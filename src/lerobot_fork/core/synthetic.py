@@ -2,6 +2,7 @@
 
 import numpy as np
 
+
 def planted_pair(rng, ts=120, fork=60, tf=None, dim=6, adim=3, noise=0.01, warp=0.0, jump=1.0):
     """A success and a failure that follow one smooth path until `fork` (in success time), then the failure
     acts differently (a constant action offset) and its state drifts away along that action.

@@ -61,11 +61,10 @@ def curate(repo_id: str, root: Path, output_repo_id: str, output_root: Path, con
     """Curate the local LeRobotDataset at `root` into `output_root` (see module doc). The input is only read.
     robomimic_rules: also write `output_root/robomimic/curated.hdf5`, a copy of the source HDF5 with one filter
     key per rule (see robomimic_export)."""
-    from lerobot.utils.constants import ACTION
 
+    from lerobot_fork.curation.observations import mining_arrays
     from lerobot_fork.datasets.lerobot_writer import write_lerobot_dataset
     from lerobot_fork.datasets.sidecar import read_sidecar, write_sidecar
-    from lerobot_fork.curation.observations import mining_arrays
     from lerobot_fork.latent.observation_space import open_dataset
 
     root, output_root = Path(root), Path(output_root)
@@ -193,10 +192,10 @@ def _summary(table, ep_pairs, skipped, miner, config, repo_id, root) -> dict:
         "source": {"repo_id": repo_id, "root": str(Path(root).resolve())},
         "rule": config.rule, "preset": config.preset, "space": config.space, "seed": config.seed,
         "miner": miner.to_dict(), "config_hash": miner.hash(), "lerobot_fork_version": __version__,
-        "pairing": ep_pairs.source, "pairs": len(ep_pairs.pairs), "train_pairs": int(len(fail)),
+        "pairing": ep_pairs.source, "pairs": len(ep_pairs.pairs), "train_pairs": len(fail),
         "unpaired": [{"episode": int(e), "role": r, "reason": why} for e, r, why in ep_pairs.unpaired],
         "skipped_pairs": [{"pair_id": int(p), "reason": why} for p, why in sorted(skipped.items())],
-        "episodes_in": int(len(table)), "episodes_out": int(table["multiplicity"].sum()),
+        "episodes_in": len(table), "episodes_out": int(table["multiplicity"].sum()),
         "frames_in": int(table["length"].sum()), "frames_out": int((table.keep_len * table.multiplicity).sum()),
         "failed_transitions": failed_total, "kept_failed_transitions": kept,
         "kept_fraction_of_failed": kept / failed_total if failed_total else None,
@@ -207,7 +206,7 @@ def _summary(table, ep_pairs, skipped, miner, config, repo_id, root) -> dict:
     truth = truth[truth["true_fork"] >= 0]
     if len(truth):
         err = (truth["tau_f"].astype(int) - truth["true_fork"].astype(int)).to_numpy()
-        out["fork_error"] = {"pairs": int(len(err)), "median_abs": float(np.median(np.abs(err))),
+        out["fork_error"] = {"pairs": len(err), "median_abs": float(np.median(np.abs(err))),
                              "mean_abs": float(np.mean(np.abs(err))), "within_4": float(np.mean(np.abs(err) <= 4)),
                              "within_8": float(np.mean(np.abs(err) <= 8)), "max_abs": int(np.abs(err).max())}
     return json.loads(json.dumps(out))

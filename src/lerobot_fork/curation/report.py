@@ -10,11 +10,11 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
 
-from lerobot_fork.curation.truncation import write_table  # noqa: E402
+from lerobot_fork.curation.truncation import write_table
 
 
 def write_report(folder: Path, table, forks: dict, summary: dict, records) -> Path:
@@ -29,8 +29,7 @@ def write_report(folder: Path, table, forks: dict, summary: dict, records) -> Pa
     _atomic_text(folder / "summary.md", _markdown(summary, fail[cols]))
     if len(fail):
         plot_fork_time_histogram(fail["fork_time"].astype(float).to_numpy(), folder / "fork_time_hist.png")
-        truth = {int(r.pair_id): (None if r.true_fork is None or r.true_fork is np.nan or r.true_fork is pd.NA
-                                  else int(r.true_fork)) for r in fail.itertuples()}
+        truth = {int(r.pair_id): (None if pd.isna(r.true_fork) else int(r.true_fork)) for r in fail.itertuples()}
         plot_score_curves(forks, folder / "score_curves.png", true_forks=truth)
     return folder
 

@@ -24,7 +24,7 @@ class ForkAccuracy:
 
 def summarize_errors(errors: np.ndarray) -> dict:
     a = np.abs(np.asarray(errors))
-    return {"pairs": int(len(a)), "median_abs": float(np.median(a)), "mean_abs": float(a.mean()),
+    return {"pairs": len(a), "median_abs": float(np.median(a)), "mean_abs": float(a.mean()),
             "within_4": float(np.mean(a <= 4)), "within_8": float(np.mean(a <= 8)), "max_abs": int(a.max()),
             "beyond_20": int(np.sum(a > 20)), "mean_signed": float(np.mean(errors))}
 

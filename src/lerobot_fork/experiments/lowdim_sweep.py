@@ -238,7 +238,11 @@ def collect_runs(out: Path) -> pd.DataFrame:
 
 def write_outputs(cfg: SweepConfig) -> None:
     """results.md / .csv, paired.md / .csv and the figures, from every finished run so far."""
-    from lerobot_fork.experiments.figures import plot_learning_curve, plot_success_per_method, plot_success_vs_pairs
+    from lerobot_fork.experiments.figures import (
+        plot_learning_curve,
+        plot_success_per_method,
+        plot_success_vs_pairs,
+    )
     from lerobot_fork.experiments.stats import paired_comparisons, results_table, to_markdown
 
     out = Path(cfg.out)
