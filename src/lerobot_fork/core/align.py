@@ -157,3 +157,47 @@ def align(obs_s: np.ndarray, obs_f: np.ndarray, kind: str = "time", radius: int 
     if kind == "time":
         return time_map(len(obs_s), len(obs_f))
     return dtw_map(obs_s, obs_f, radius, step)
+
+
+@numba.njit(cache=True)
+def dtw_ranges(x, y):
+    """Unconstrained DTW of x [Tx, D] against y [Ty, D] (steps (1,1) (1,0) (0,1), squared Euclidean cost,
+    both ends fixed) -> (lo, hi) [Tx] int64: the first and last y index the path matches to each x index.
+    O(Tx Ty) time and memory; the caller z-scores (the action-onset rule aligns failure rows to success)."""
+    tx, ty, dim = x.shape[0], y.shape[0], x.shape[1]
+    acc = np.empty((tx, ty))
+    for i in range(tx):
+        for j in range(ty):
+            d = 0.0
+            for k in range(dim):
+                t = x[i, k] - y[j, k]
+                d += t * t
+            if i == 0 and j == 0:
+                acc[i, j] = d
+            elif i == 0:
+                acc[i, j] = acc[i, j - 1] + d
+            elif j == 0:
+                acc[i, j] = acc[i - 1, j] + d
+            else:
+                acc[i, j] = d + min(acc[i - 1, j - 1], acc[i - 1, j], acc[i, j - 1])
+    lo = np.full(tx, ty, np.int64)
+    hi = np.full(tx, -1, np.int64)
+    i, j = tx - 1, ty - 1
+    while True:
+        lo[i] = min(lo[i], j)
+        hi[i] = max(hi[i], j)
+        if i == 0 and j == 0:
+            break
+        if i == 0:
+            j -= 1
+        elif j == 0:
+            i -= 1
+        else:
+            a, b, c = acc[i - 1, j - 1], acc[i - 1, j], acc[i, j - 1]
+            if a <= b and a <= c:
+                i, j = i - 1, j - 1
+            elif b <= c:
+                i -= 1
+            else:
+                j -= 1
+    return lo, hi

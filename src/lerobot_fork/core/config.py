@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 from lerobot_fork.errors import ForkError
 
 ALIGNMENTS = ("time", "dtw")
-SELECTIONS = ("earliest", "argmax_candidate", "argmax", "onset")
+SELECTIONS = ("earliest", "argmax_candidate", "argmax", "onset", "action_onset")
 DTW_STEPS = ("slope2", "symmetric")
 
 
@@ -35,6 +35,13 @@ class MinerConfig:
     obs_dims: tuple[int, ...] | None = None  # observation columns the miner reads (alignment and signals); None = all
     onset_threshold: float = 1.5  # selection "onset": divergence level (z-units of the pair) that counts as diverged
     onset_run: int = 3  # selection "onset": ... once it stays above onset_threshold for this many aligned frames
+    # selection "action_onset" (core/action_onset.py) also reads onset_threshold and onset_run, and:
+    action_dims: tuple[int, ...] | None = None  # action columns compared by direction; None = all not discrete
+    discrete_action_dims: tuple[int, ...] = ()  # action columns compared as commands (e.g. the gripper)
+    action_eps: float = 0.2  # action norm at which a direction disagreement counts half
+    action_tolerance: int = 1  # success frames either side of the aligned range searched for the direction
+    discrete_tolerance: int = 3  # ... and for the commands
+    onset_floor: float = 0.1  # walk the onset back while the divergence stays above this
 
     def __post_init__(self):
         if self.chunk < 1 or self.future < 0 or self.smooth_width < 1 or self.min_prefix < 0:
@@ -58,6 +65,20 @@ class MinerConfig:
             if not dims or len(set(dims)) != len(dims) or any(int(d) != d or d < 0 for d in dims):
                 raise ForkError(f"obs_dims must be distinct non-negative column indices or None, got {self.obs_dims}")
             object.__setattr__(self, "obs_dims", tuple(int(d) for d in dims))  # a list from a CLI becomes hashable
+        for name in ("action_dims", "discrete_action_dims"):
+            dims = getattr(self, name)
+            if dims is None:
+                continue
+            dims = tuple(dims)
+            if len(set(dims)) != len(dims) or any(int(d) != d or d < 0 for d in dims):
+                raise ForkError(f"{name} must be distinct non-negative column indices, got {dims}")
+            object.__setattr__(self, name, tuple(int(d) for d in dims))
+        if self.action_dims is not None and set(self.action_dims) & set(self.discrete_action_dims):
+            raise ForkError(f"a column cannot be both direction-compared and discrete: {self.action_dims} "
+                            f"and {self.discrete_action_dims}")
+        if self.action_eps < 0 or self.action_tolerance < 0 or self.discrete_tolerance < 0:
+            raise ForkError(f"action_eps, action_tolerance and discrete_tolerance must be >= 0, got "
+                            f"{self.action_eps}, {self.action_tolerance}, {self.discrete_tolerance}")
         if not self.onset_threshold > 0 or self.onset_run < 1:
             raise ForkError(f"onset_threshold > 0 and onset_run >= 1 required, got {self.onset_threshold}, "
                             f"{self.onset_run}")
@@ -84,7 +105,9 @@ class MinerConfig:
         return hashlib.sha256(blob).hexdigest()[:12]
 
 
-_LATER_KNOBS = {"obs_dims": None, "onset_threshold": 1.5, "onset_run": 3}
+_LATER_KNOBS = {"obs_dims": None, "onset_threshold": 1.5, "onset_run": 3, "action_dims": None,
+                "discrete_action_dims": (), "action_eps": 0.2, "action_tolerance": 1, "discrete_tolerance": 3,
+                "onset_floor": 0.1}
 
 
 @dataclass(frozen=True)
@@ -163,6 +186,30 @@ PRESETS.update({
         _ONSET.replace(obs_dims=CAN_LOWDIM_POSITION_DIMS),
         "onset on the Can low-dim positions and finger opening only (CAN_LOWDIM_POSITION_DIMS: quaternions "
         "dropped). Needs the 23-D Can state layout. Not in the paper.",
+    ),
+})
+
+# Action onset (core/action_onset.py, docs/fork_accuracy.md): the first failure frame whose action the success
+# never took at the DTW-aligned state and that keeps disagreeing. Threshold 0.2, run 3, floor 0.1 and the
+# tolerances 1 / 3 were chosen on the even pair ids of the 100-pair mixed-mode file (odd ids held out).
+_ACTION_ONSET = _PAPER.replace(selection="action_onset", align="dtw", chunk=1, future=0, smooth_width=1,
+                               onset_threshold=0.2, onset_run=3)
+# OSC_POSE actions (robomimic Can): translation deltas 0-2 compared by direction, gripper 6 as a command.
+CAN_OSC_TRANSLATION_DIMS = (0, 1, 2)
+CAN_OSC_GRIPPER_DIMS = (6,)
+
+PRESETS.update({
+    "action_onset": Preset(
+        _ACTION_ONSET,
+        "Action onset on every observation and action column: unconstrained DTW of the failure to the "
+        "success; fork = first failure frame whose action direction disagrees with every success action near "
+        "the aligned state (divergence > 0.2 for 3 frames), walked back while > 0.1. Not in the paper.",
+    ),
+    "action_onset_can": Preset(
+        _ACTION_ONSET.replace(obs_dims=CAN_LOWDIM_POSITION_DIMS, action_dims=CAN_OSC_TRANSLATION_DIMS,
+                              discrete_action_dims=CAN_OSC_GRIPPER_DIMS),
+        "action_onset on the Can layout: positions and finger opening aligned (no quaternions), OSC "
+        "translation compared by direction, the gripper command as a discrete command. Not in the paper.",
     ),
 })
 

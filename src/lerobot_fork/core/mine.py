@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from lerobot_fork.core.action_onset import mine_action_onset
 from lerobot_fork.core.align import dtw_map_nb, zscore_pair
 from lerobot_fork.core.config import MinerConfig
 from lerobot_fork.core.score import fork_score_scaled, quantile_sorted, smooth
@@ -25,7 +26,7 @@ class PairFork:
     ts: int  # success length
     tf: int  # failure length
     tau_s: int  # fork index in the success
-    tau_f: int  # fork index in the failure, = jmap[tau_s]
+    tau_f: int  # fork index in the failure, = jmap[tau_s] (action_onset: the detected frame, see its module)
     keep_len: int  # frames of the failure kept: min(tf, max(min_prefix, tau_f))
     fallback: bool  # the gated candidate set was empty and the score argmax was used
     jmap: np.ndarray  # [ts] int64 aligned failure index of each success index
@@ -115,6 +116,38 @@ def _mine_batch(obs_s, act_s, obs_f, act_f, off_s, off_f, use_dtw, radius, slope
         n_out[k] = n
         idx_out[k] = idx
         fb_out[k] = fb
+
+
+@numba.njit(cache=True)
+def _mine_batch_action(obs_s, act_s, obs_f, act_f, off_s, off_f, use_dtw, dir_cols, disc_cols, eps, tol,
+                       tol_disc, threshold, run, floor, jmaps, d_o, d_a, d_p, raw, sm, mask, n_out, idx_out,
+                       tau_f_out, fb_out):
+    for k in range(off_s.shape[0] - 1):
+        a, b, c, d = off_s[k], off_s[k + 1], off_f[k], off_f[k + 1]
+        jm, x0, e, cand, tau_s, tau_f, fb = mine_action_onset(
+            obs_s[a:b], act_s[a:b], obs_f[c:d], act_f[c:d], use_dtw, dir_cols, disc_cols, eps, tol, tol_disc,
+            threshold, run, floor)
+        jmaps[a:b] = jm
+        d_o[a:b] = x0
+        d_a[a:b] = e
+        d_p[a:b] = 0.0
+        raw[a:b] = e
+        sm[a:b] = e
+        mask[a:b] = cand
+        n_out[k] = b - a
+        idx_out[k] = tau_s
+        tau_f_out[k] = tau_f
+        fb_out[k] = fb
+
+
+def _action_columns(config, adim):
+    disc = tuple(config.discrete_action_dims)
+    dirs = tuple(d for d in range(adim) if d not in disc) if config.action_dims is None else config.action_dims
+    bad = [d for d in (*dirs, *disc) if d >= adim]
+    if bad:
+        raise ForkError(f"action_dims / discrete_action_dims name columns {bad} beyond the {adim} action columns",
+                        key="action_dims")
+    return np.asarray(dirs, np.int64), np.asarray(disc, np.int64)
 
 
 def _q(value):
@@ -253,16 +286,24 @@ def mine_packed(obs_s, act_s, obs_f, act_f, len_s, len_f, config: MinerConfig = 
     n_valid = np.zeros(npairs, np.int64)
     idx = np.zeros(npairs, np.int64)
     fallback = np.zeros(npairs, np.bool_)
-    _mine_batch(*flat_in, off_s, off_f, config.align == "dtw", config.dtw_radius, config.dtw_step == "slope2",
-                config.chunk, config.future, config.smooth_width, _q(config.score_quantile),
-                _q(config.state_quantile), _q(config.future_quantile), SELECTION_CODES[config.selection],
-                config.use_action, config.use_state, config.use_future, float(config.onset_threshold),
-                int(config.onset_run), jmaps, *sig, mask, n_valid, idx, fallback)
+    if config.selection == "action_onset":
+        dirs, disc = _action_columns(config, flat_in[1].shape[1])
+        tau_f = np.zeros(npairs, np.int64)
+        _mine_batch_action(*flat_in, off_s, off_f, config.align == "dtw", dirs, disc, float(config.action_eps),
+                           int(config.action_tolerance), int(config.discrete_tolerance),
+                           float(config.onset_threshold), int(config.onset_run), float(config.onset_floor),
+                           jmaps, *sig, mask, n_valid, idx, tau_f, fallback)
+    else:
+        _mine_batch(*flat_in, off_s, off_f, config.align == "dtw", config.dtw_radius, config.dtw_step == "slope2",
+                    config.chunk, config.future, config.smooth_width, _q(config.score_quantile),
+                    _q(config.state_quantile), _q(config.future_quantile), SELECTION_CODES[config.selection],
+                    config.use_action, config.use_state, config.use_future, float(config.onset_threshold),
+                    int(config.onset_run), jmaps, *sig, mask, n_valid, idx, fallback)
+        tau_f = jmaps[off_s[:-1] + idx]
     if (n_valid == 0).any():
         k = int(np.argmax(n_valid == 0))
         raise ForkError(f"pair {pair_ids[k]}: no aligned index leaves room for the action chunk and the "
                         f"future offset (alignment {config.align})")
-    tau_f = jmaps[off_s[:-1] + idx]
     keep = np.minimum(tf, np.maximum(config.min_prefix, tau_f))
     flat = dict(zip(("d_o", "d_a", "d_plus", "score_raw", "score"), sig), candidates=mask, jmap=jmaps)
     return BatchForks(pair_ids, config, ts, tf, idx, tau_f, keep, fallback, n_valid, off_s, flat)
