@@ -47,6 +47,8 @@ def main(argv=None):
     ap.add_argument("--split-seeds", nargs="+", type=int)
     ap.add_argument("--steps", type=int, help="override the preset's training steps")
     ap.add_argument("--curve-points", type=int, help="override the preset's learning-curve checkpoints")
+    ap.add_argument("--fork-preset", help="fork-miner preset of the CoP-derived methods (default: paper)")
+    ap.add_argument("--align", choices=["time", "dtw"], help="alignment of that preset (default: time)")
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--workers", type=int, help="rollout worker processes per run")
     ap.add_argument("--parallel-runs", type=int, help="runs at once")
@@ -54,7 +56,8 @@ def main(argv=None):
     overrides = {k: tuple(v) if isinstance(v, list) else v for k, v in
                  (("methods", args.methods), ("train_pairs", args.train_pairs), ("split_seeds", args.split_seeds),
                   ("steps", args.steps), ("curve_points", args.curve_points),
-                  ("workers", args.workers), ("parallel_runs", args.parallel_runs)) if v is not None}
+                  ("workers", args.workers), ("parallel_runs", args.parallel_runs), ("preset", args.fork_preset),
+                  ("align", args.align)) if v is not None}
     cfg = SweepConfig(repo_id=args.repo_id, root=args.root, out=args.out, device=args.device,
                       **{**PRESETS[args.preset], **overrides}, notes={"preset": args.preset})
     runs = run_sweep(cfg)
