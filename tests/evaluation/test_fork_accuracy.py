@@ -41,3 +41,34 @@ def test_no_ground_truth_is_an_error(tmp_path):
     convert_robomimic(hdf5, "local/x", tmp_path / "ds")
     with pytest.raises(ForkError, match="true fork"):
         evaluate_forks("local/x", tmp_path / "ds", progress=False)
+
+
+@pytest.fixture(scope="module")
+def can_sample(tmp_path_factory):
+    from lerobot_fork.data import CAN_PAIRED_SAMPLE
+    from lerobot_fork.datasets.robomimic_convert import convert_robomimic
+
+    root = tmp_path_factory.mktemp("can") / "sample"
+    convert_robomimic(CAN_PAIRED_SAMPLE, "local/can_sample", root)
+    return root
+
+
+def test_action_onset_can_beats_paper_on_the_bundled_simulated_pairs(can_sample, tmp_path):
+    # 12 robosuite pairs, all four failure modes; not used to choose the rule's numbers (docs/fork_accuracy.md)
+    from lerobot_fork.core import get_preset
+    from lerobot_fork.curation.curate import CurateConfig, curate
+
+    res = evaluate_forks("local/can_sample", can_sample, presets=("paper", "action_onset_can"),
+                         aligns=("time", "dtw"), progress=False)
+    s = res.summary[res.summary.failure_mode == "all"].set_index(["preset", "align"])
+    assert s.loc[("action_onset_can", "dtw"), "median_abs"] <= 2
+    assert s.loc[("action_onset_can", "dtw"), "within_8"] > s.loc[("paper", "time"), "within_8"] + 0.25
+    # curate with the preset cuts each failure at the same mined fork (the min_prefix floor aside)
+    out = curate("local/can_sample", can_sample, "local/cut", tmp_path / "cut",
+                 CurateConfig(preset="action_onset_can"), report=False, progress=False)
+    fails = out.table[out.table.role == "failure"].set_index("pair_id")
+    mined = res.per_pair[(res.per_pair.preset == "action_onset_can") & (res.per_pair["align"] == "dtw")]
+    for pid, tau_f in zip(mined.pair_id, mined.tau_f):
+        assert fails.loc[pid, "tau_f"] == tau_f
+        assert fails.loc[pid, "keep_len"] == min(fails.loc[pid, "length"], max(12, tau_f))
+    assert (fails.config_hash == get_preset("action_onset_can").hash()).all()
