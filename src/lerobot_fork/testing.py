@@ -60,3 +60,18 @@ def write_planted_hdf5(path: Path, pairs: int = 6, *, seed: int = 0, lengths=(70
         f.create_dataset("mask/train", data=np.array([n.encode() for n in names[:-2]], dtype="S"))
         f.create_dataset("mask/valid", data=np.array([n.encode() for n in names[-2:]], dtype="S"))
     return path
+
+
+def planted_fork_errors(config, seeds=range(40)) -> np.ndarray:
+    """|mined tau_f - planted fork| over planted pairs of random lengths, fork positions and length ratios
+    (one pair per seed; low noise, a clear divergence): the accuracy check of the onset-type rules."""
+    from lerobot_fork.core import mine_pair
+
+    errors = []
+    for seed in seeds:
+        rng = np.random.default_rng(seed)
+        ts = int(rng.integers(90, 160))
+        obs_s, act_s, obs_f, act_f, fork = planted_pair(rng, ts, int(rng.uniform(0.3, 0.7) * ts),
+                                                        int(ts * rng.uniform(0.8, 1.25)), noise=0.005, jump=3.0)
+        errors.append(mine_pair(obs_s, act_s, obs_f, act_f, config).tau_f - fork)
+    return np.abs(errors)

@@ -9,6 +9,7 @@ from lerobot_fork.core.align import dtw_ranges
 from lerobot_fork.core.config import PRESETS
 from lerobot_fork.core.synthetic import planted_pair
 from lerobot_fork.errors import ForkError
+from lerobot_fork.testing import planted_fork_errors
 
 NONE = np.zeros(0, np.int64)
 
@@ -77,14 +78,7 @@ def test_action_onset_on_a_hand_built_pair():
 
 
 def test_action_onset_finds_planted_forks():
-    errors = []
-    for seed in range(40):
-        rng = np.random.default_rng(seed)
-        ts = int(rng.integers(90, 160))
-        obs_s, act_s, obs_f, act_f, fork = planted_pair(rng, ts, int(rng.uniform(0.3, 0.7) * ts),
-                                                        int(ts * rng.uniform(0.8, 1.25)), noise=0.005, jump=3.0)
-        errors.append(mine_pair(obs_s, act_s, obs_f, act_f, get_preset("action_onset")).tau_f - fork)
-    errors = np.abs(errors)
+    errors = planted_fork_errors(get_preset("action_onset"))
     assert np.median(errors) <= 1 and np.mean(errors <= 4) >= 0.9, errors
 
 

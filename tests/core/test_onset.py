@@ -8,6 +8,7 @@ from lerobot_fork.core.config import DEFAULT_PRESET, PRESETS
 from lerobot_fork.core.select import onset_index
 from lerobot_fork.core.synthetic import planted_pair
 from lerobot_fork.errors import ForkError
+from lerobot_fork.testing import planted_fork_errors
 
 
 def test_onset_walks_back_from_the_first_sustained_run():
@@ -39,14 +40,7 @@ def test_onset_on_a_hand_built_pair():
 
 
 def test_onset_finds_planted_forks():
-    errors = []
-    for seed in range(40):
-        rng = np.random.default_rng(seed)
-        ts = int(rng.integers(90, 160))
-        obs_s, act_s, obs_f, act_f, fork = planted_pair(rng, ts, int(rng.uniform(0.3, 0.7) * ts),
-                                                        int(ts * rng.uniform(0.8, 1.25)), noise=0.005, jump=3.0)
-        errors.append(mine_pair(obs_s, act_s, obs_f, act_f, get_preset("onset")).tau_f - fork)
-    errors = np.abs(errors)
+    errors = planted_fork_errors(get_preset("onset"))
     assert np.median(errors) <= 1 and np.mean(errors <= 4) >= 0.8, errors
 
 

@@ -60,19 +60,15 @@ class MinerConfig:
             raise ForkError(f"dtw_radius must be >= 0, got {self.dtw_radius}")
         if not (self.use_action or self.use_state or self.use_future):
             raise ForkError("at least one score term (use_action, use_state, use_future) must be on")
-        if self.obs_dims is not None:
-            dims = tuple(self.obs_dims)
-            if not dims or len(set(dims)) != len(dims) or any(int(d) != d or d < 0 for d in dims):
-                raise ForkError(f"obs_dims must be distinct non-negative column indices or None, got {self.obs_dims}")
-            object.__setattr__(self, "obs_dims", tuple(int(d) for d in dims))  # a list from a CLI becomes hashable
-        for name in ("action_dims", "discrete_action_dims"):
+        for name, may_be_empty in (("obs_dims", False), ("action_dims", True), ("discrete_action_dims", True)):
             dims = getattr(self, name)
             if dims is None:
                 continue
             dims = tuple(dims)
-            if len(set(dims)) != len(dims) or any(int(d) != d or d < 0 for d in dims):
-                raise ForkError(f"{name} must be distinct non-negative column indices, got {dims}")
-            object.__setattr__(self, name, tuple(int(d) for d in dims))
+            if (not dims and not may_be_empty) or len(set(dims)) != len(dims) or \
+                    any(int(d) != d or d < 0 for d in dims):
+                raise ForkError(f"{name} must be distinct non-negative column indices or None, got {getattr(self, name)}")
+            object.__setattr__(self, name, tuple(int(d) for d in dims))  # a list from a CLI becomes hashable
         if self.action_dims is not None and set(self.action_dims) & set(self.discrete_action_dims):
             raise ForkError(f"a column cannot be both direction-compared and discrete: {self.action_dims} "
                             f"and {self.discrete_action_dims}")
