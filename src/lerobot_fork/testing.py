@@ -53,6 +53,7 @@ def write_planted_hdf5(path: Path, pairs: int = 6, *, seed: int = 0, lengths=(70
                 g.attrs["lerobot_fork_pair_id"] = k
                 g.attrs["lerobot_fork_role"] = role
                 g.attrs["lerobot_fork_true_fork"] = true
+                g.attrs["lerobot_fork_command_fork"] = true  # the planted divergence changes the commands at once
                 g.attrs["lerobot_fork_failure_mode"] = "" if role == "success" else "planted"
                 names.append(g.name.split("/")[-1])
                 total += t

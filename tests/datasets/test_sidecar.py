@@ -50,6 +50,14 @@ def test_round_trip(tmp_path):
     assert not list(path.parent.glob("*.partial"))
 
 
+def test_command_fork_is_optional(tmp_path):
+    sidecar = make_sidecar(2)  # written before generator version 2: no command_fork
+    write_sidecar(tmp_path, sidecar)
+    sidecar["episodes"][1]["command_fork"] = 15
+    write_sidecar(tmp_path, sidecar)
+    assert read_sidecar(tmp_path)["episodes"][1]["command_fork"] == 15
+
+
 def test_missing_sidecar_names_the_file(tmp_path):
     with pytest.raises(ForkError, match="no lerobot-fork sidecar") as err:
         read_sidecar(tmp_path)
@@ -76,6 +84,7 @@ def test_unreadable_sidecar(tmp_path):
         (lambda s: s["episodes"][1].update(role="winner"), 1, "role"),
         (lambda s: s["episodes"][1].update(init_state=[1.0, float("nan")]), 1, "init_state"),
         (lambda s: s["episodes"][0].update(masks=[1]), 0, "masks"),
+        (lambda s: s["episodes"][1].update(command_fork="14"), 1, "command_fork"),
     ],
 )
 def test_bad_sidecar_is_refused_on_write_and_read(tmp_path, change, episode, key):

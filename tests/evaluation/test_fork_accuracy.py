@@ -43,6 +43,35 @@ def test_no_ground_truth_is_an_error(tmp_path):
         evaluate_forks("local/x", tmp_path / "ds", progress=False)
 
 
+def test_truth_choice_and_a_missing_command_fork(tmp_path):
+    import h5py
+
+    from lerobot_fork.datasets.robomimic_convert import convert_robomimic
+    from lerobot_fork.errors import ForkError
+    from lerobot_fork.testing import write_planted_hdf5
+
+    hdf5 = write_planted_hdf5(tmp_path / "x.hdf5", 3)
+    with h5py.File(hdf5, "r+") as f:  # a command fork 5 steps after the switch, as a wrong_bin lift gives
+        for demo in f["data"].values():
+            if demo.attrs["lerobot_fork_role"] == "failure":
+                demo.attrs["lerobot_fork_command_fork"] = demo.attrs["lerobot_fork_true_fork"] + 5
+    convert_robomimic(hdf5, "local/x", tmp_path / "ds")
+    by = {t: evaluate_forks("local/x", tmp_path / "ds", aligns=("time",), truth=t, progress=False).per_pair
+          for t in ("command_fork", "true_fork")}
+    assert (by["command_fork"]["error"] == by["true_fork"]["error"] - 5).all()
+    assert set(by["command_fork"]["truth"]) == {"command_fork"}
+    with pytest.raises(ForkError, match="truth must be"):
+        evaluate_forks("local/x", tmp_path / "ds", truth="switch", progress=False)
+    with h5py.File(hdf5, "r+") as f:
+        for demo in f["data"].values():
+            del demo.attrs["lerobot_fork_command_fork"]
+    convert_robomimic(hdf5, "local/y", tmp_path / "old")
+    with pytest.raises(ForkError, match="--truth true_fork") as err:
+        evaluate_forks("local/y", tmp_path / "old", progress=False)
+    assert err.value.key == "command_fork" and err.value.episode is not None
+    assert len(evaluate_forks("local/y", tmp_path / "old", truth="true_fork", progress=False).per_pair) == 3 * 2
+
+
 @pytest.fixture(scope="module")
 def can_sample(tmp_path_factory):
     from lerobot_fork.data import CAN_PAIRED_SAMPLE
@@ -72,3 +101,7 @@ def test_action_onset_can_beats_paper_on_the_bundled_simulated_pairs(can_sample,
         assert fails.loc[pid, "tau_f"] == tau_f
         assert fails.loc[pid, "keep_len"] == min(fails.loc[pid, "length"], max(12, tau_f))
     assert (fails.config_hash == get_preset("action_onset_can").hash()).all()
+    # the curation summary scores its forks against the same truth as evaluate-forks (the command fork)
+    fe = out.summary["fork_error"]
+    errs = (mined.tau_f - mined.command_fork).abs()
+    assert fe["truth"] == "command_fork" and fe["median_abs"] == pytest.approx(errs.median())

@@ -161,3 +161,46 @@ def test_toss_lets_go_only_outside_the_bins():
     toss = ex.Toss(SCENE, STYLE, np.random.default_rng(0))
     assert toss.act(held([0.15, -0.2, 1.05])).grip == 1.0
     assert toss.act(held([-0.3, -0.2, 1.05])).grip == -1.0
+
+
+def test_to_action_is_the_command_plus_the_attempts_noise():
+    v = view([0.1, -0.15, 0.95], CAN)
+    d = ex.decide(v, SCENE, STYLE)
+    rng = np.random.default_rng(3)
+    noise = np.concatenate([rng.normal(0, STYLE.noise, 3), rng.normal(0, STYLE.rot_noise, 3), [0.0]])
+    expected = np.clip(ex.command(v, d, STYLE) + noise, -1, 1)
+    np.testing.assert_array_equal(ex.to_action(v, d, STYLE, np.random.default_rng(3)), expected)
+
+
+def test_commands_differ_beyond_the_attempts_noise_or_on_the_gripper():
+    a = np.zeros(7)
+    b = a.copy()
+    b[:3] = 0.9 * STYLE.noise
+    b[3:6] = 0.9 * STYLE.rot_noise
+    assert not ex.commands_differ(a, b, STYLE)
+    b[1] = 1.1 * STYLE.noise
+    assert ex.commands_differ(a, b, STYLE)
+    c = a.copy()
+    c[6] = 1.0
+    assert ex.commands_differ(a, c, STYLE)
+
+
+def test_a_miss_reaim_changes_no_command_while_the_position_command_is_clipped():
+    miss = ex.Miss(SCENE, STYLE, np.random.default_rng(0))
+    offset = np.array([*miss.notes["offset"], 0.0])
+    for eef, clipped in (([-0.25, -0.55, 1.05], True), ([CAN[0], CAN[1], CAN[2] + STYLE.hover], False)):
+        v = view(eef, CAN)
+        expert = ex.command(v, ex.decide(v, SCENE, STYLE), STYLE)
+        failure = ex.command(v, miss.act(v), miss.style)
+        goal_gap = STYLE.gain * np.abs(offset[:2])  # unclipped, the re-aim moves the command by gain * offset
+        assert ex.commands_differ(failure, expert, STYLE) != clipped
+        if not clipped:
+            np.testing.assert_allclose(np.abs(failure - expert)[:2], np.minimum(goal_gap, STYLE.max_speed))
+
+
+def test_wrong_bin_commands_match_the_expert_while_lifting_and_leave_it_once_clear():
+    wrong = ex.WrongBin(SCENE, STYLE, np.random.default_rng(0))
+    for z, same in ((ex.CLEAR_Z - 0.05, True), (ex.CLEAR_Z + 0.02, False)):
+        v = held([0.15, -0.2, z])
+        expert = ex.command(v, ex.decide(v, SCENE, STYLE), STYLE)
+        assert ex.commands_differ(ex.command(v, wrong.act(v), wrong.style), expert, STYLE) != same

@@ -107,9 +107,10 @@ def test_ground_truth_rewards_and_dones(paired_file):
             if t["role"] == "success":
                 assert rewards.sum() > 0 and rewards[-1] == 1.0 and dones[-1] == 1 and dones[:-1].sum() == 0
                 assert t["failure_mode"] == "" and -1 <= t["true_fork"] < T
+                assert t["command_fork"] == t["true_fork"]
             else:
                 assert not rewards.any() and not dones.any()
-                assert 0 < t["true_fork"] < T - 1
+                assert 0 < t["true_fork"] <= t["command_fork"] < T - 1  # commands leave the expert's at or after it
     by_pair = {}
     for t in truth:
         by_pair.setdefault(t["pair_id"], {})[t["role"]] = t["name"]
@@ -191,5 +192,6 @@ def test_round_trip_through_the_adapter(paired_file, tmp_path):
     for episode, t in zip(table, truth):
         assert episode["source_demo"] == t["name"]
         assert (episode["pair_id"], episode["role"], episode["true_fork"]) == (t["pair_id"], t["role"], t["true_fork"])
+        assert episode["command_fork"] == t["command_fork"] is not None
         assert episode["failure_mode"] in (t["failure_mode"], None if t["failure_mode"] == "" else t["failure_mode"])
         assert episode["success"] == (t["role"] == "success")

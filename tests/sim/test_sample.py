@@ -30,5 +30,5 @@ def test_sample_ground_truth_and_labels():
             T = len(rewards)
             assert (rewards.sum() > 0) == (t["role"] == "success")
             if t["role"] == "failure":
-                assert t["failure_mode"] in FAILURE_MODES and 0 < t["true_fork"] < T
+                assert t["failure_mode"] in FAILURE_MODES and 0 < t["true_fork"] <= t["command_fork"] < T
             assert np.isfinite(f["data"][t["name"]]["obs/object"][()]).all()

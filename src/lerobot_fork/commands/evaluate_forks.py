@@ -22,6 +22,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cameras", nargs="+", default=None)
     p.add_argument("--device", default="cpu")
     p.add_argument("--no-quaternion-continuity", action="store_true", help="mine on the raw quaternion columns")
+    p.add_argument("--truth", choices=["command_fork", "true_fork"], default="command_fork",
+                   help="command_fork: where the failure's commands leave the expert's (default); true_fork: where "
+                        "the failure behaviour takes over (docs/fork_accuracy.md)")
     p.add_argument("--out", type=Path, required=True, help="folder for the tables and the plot")
 
 
@@ -30,7 +33,8 @@ def run(args) -> int:
 
     result = evaluate_forks(args.repo_id, args.root, tuple(args.presets), tuple(args.align), space=args.space,
                             encoder=args.encoder, encoder_weights=args.encoder_weights, cameras=args.cameras,
-                            device=args.device, quaternion_continuity=not args.no_quaternion_continuity)
+                            device=args.device, quaternion_continuity=not args.no_quaternion_continuity,
+                            truth=args.truth)
     out = write_fork_accuracy(result, args.out)
     print((out / "summary.md").read_text())
     print(f"tables and plot: {out}")

@@ -20,7 +20,14 @@ from tqdm import tqdm
 from lerobot_fork import __version__
 from lerobot_fork.core import FailureFork, MinerConfig, apply_rule, get_preset, mine_pairs
 from lerobot_fork.curation.pairs import pair_episodes
-from lerobot_fork.curation.truncation import TABLE_NAME, keep_plan, to_frame, truncation_rows, write_table
+from lerobot_fork.curation.truncation import (
+    TABLE_NAME,
+    keep_plan,
+    to_frame,
+    truncation_rows,
+    truth_column,
+    write_table,
+)
 from lerobot_fork.errors import ForkError
 
 DEFAULT_FEATURES = ("timestamp", "frame_index", "episode_index", "index", "task_index")
@@ -202,11 +209,13 @@ def _summary(table, ep_pairs, skipped, miner, config, repo_id, root) -> dict:
         "median_fork_time": float(fork_time.median()) if len(fork_time) else None,
         "fallback_rate": float(fail["fallback"].astype(float).mean()) if len(fail) else None,
     }
-    truth = fail.dropna(subset=["true_fork", "tau_f"])
-    truth = truth[truth["true_fork"] >= 0]
+    column = truth_column(fail)
+    truth = fail.dropna(subset=[column, "tau_f"])
+    truth = truth[truth[column] >= 0]
     if len(truth):
-        err = (truth["tau_f"].astype(int) - truth["true_fork"].astype(int)).to_numpy()
-        out["fork_error"] = {"pairs": len(err), "median_abs": float(np.median(np.abs(err))),
+        err = (truth["tau_f"].astype(int) - truth[column].astype(int)).to_numpy()
+        out["fork_error"] = {"truth": column, "pairs": len(err), "median_abs": float(np.median(np.abs(err))),
                              "mean_abs": float(np.mean(np.abs(err))), "within_4": float(np.mean(np.abs(err) <= 4)),
                              "within_8": float(np.mean(np.abs(err) <= 8)), "max_abs": int(np.abs(err).max())}
     return json.loads(json.dumps(out))
+

@@ -14,7 +14,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from lerobot_fork.curation.truncation import write_table
+from lerobot_fork.curation.truncation import truth_column, write_table
 
 
 def write_report(folder: Path, table, forks: dict, summary: dict, records) -> Path:
@@ -23,13 +23,14 @@ def write_report(folder: Path, table, forks: dict, summary: dict, records) -> Pa
     write_table(table, folder, "truncation")
     fail = table[(table.role == "failure") & table.tau_f.notna()]
     cols = ["pair_id", "episode_index", "length", "tau_s", "tau_f", "fork_time", "keep_len", "fallback",
-            "score_max", "true_fork", "failure_mode"]
+            "score_max", "true_fork", "command_fork", "failure_mode"]
     fail[cols].to_csv(folder / "forks.csv", index=False)
     _atomic_text(folder / "summary.json", json.dumps(summary, indent=1))
     _atomic_text(folder / "summary.md", _markdown(summary, fail[cols]))
     if len(fail):
         plot_fork_time_histogram(fail["fork_time"].astype(float).to_numpy(), folder / "fork_time_hist.png")
-        truth = {int(r.pair_id): (None if pd.isna(r.true_fork) else int(r.true_fork)) for r in fail.itertuples()}
+        column = truth_column(fail)
+        truth = {int(r.pair_id): (None if pd.isna(v) else int(v)) for r, v in zip(fail.itertuples(), fail[column])}
         plot_score_curves(forks, folder / "score_curves.png", true_forks=truth)
     return folder
 
@@ -49,7 +50,8 @@ def _markdown(summary: dict, forks) -> str:
               for k in keys]
     if "fork_error" in summary:
         fe = summary["fork_error"]
-        lines += ["", "Against the recorded true forks: " + ", ".join(f"{k} {v:.3g}" for k, v in fe.items())]
+        lines += ["", f"Against the recorded {fe.get('truth', 'true_fork')}: "
+                  + ", ".join(f"{k} {v:.3g}" for k, v in fe.items() if k != "truth")]
     if summary["unpaired"] or summary["skipped_pairs"]:
         lines += ["", "## Unpaired or skipped"]
         lines += [f"- episode {u['episode']} ({u['role']}): {u['reason']}" for u in summary["unpaired"]]

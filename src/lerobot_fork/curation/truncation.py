@@ -10,7 +10,8 @@ import numpy as np
 import pandas as pd
 
 COLUMNS = ["episode_index", "pair_id", "role", "split", "length", "tau_s", "tau_f", "fork_time", "keep_len",
-           "multiplicity", "score_max", "score_median", "fallback", "true_fork", "failure_mode", "init_distance",
+           "multiplicity", "score_max", "score_median", "fallback", "true_fork", "command_fork", "failure_mode",
+           "init_distance",
            "rule", "config_hash"]
 TABLE_NAME = "lerobot_fork_truncation"
 
@@ -55,7 +56,8 @@ def truncation_rows(records, lengths, pairs, forks, curation, held_out, skipped,
             "score_max": None if fork is None else float(fork.score.max()),
             "score_median": None if fork is None else float(np.median(fork.score)),
             "fallback": None if fork is None else bool(fork.fallback),
-            "true_fork": rec.get("true_fork"), "failure_mode": rec.get("failure_mode"),
+            "true_fork": rec.get("true_fork"), "command_fork": rec.get("command_fork"),
+            "failure_mode": rec.get("failure_mode"),
             "init_distance": None if dist is None else float(dist),
             "rule": rule, "config_hash": config_hash,
             **({"skip_reason": skipped[pid]} if pid in skipped else {}),
@@ -70,7 +72,7 @@ def to_frame(rows) -> pd.DataFrame:
             frame[col] = None
     extra = [c for c in frame.columns if c not in COLUMNS]
     frame = frame[COLUMNS + extra]
-    for col in ("pair_id", "tau_s", "tau_f", "true_fork"):
+    for col in ("pair_id", "tau_s", "tau_f", "true_fork", "command_fork"):
         frame[col] = frame[col].astype("Int64")
     frame["fallback"] = frame["fallback"].astype("boolean")
     return frame
@@ -88,3 +90,12 @@ def write_table(frame: pd.DataFrame, folder: Path, name: str = TABLE_NAME) -> tu
     tmp.write_text(json.dumps(records, indent=1))
     os.replace(tmp, js_path)
     return pq_path, js_path
+
+
+def truth_column(fail) -> str:
+    """The recorded fork that mined forks are compared with: command_fork where every labelled failure has one
+    (generator version 2), else true_fork (docs/fork_accuracy.md, "Which fork is true")."""
+    labelled = fail[fail["true_fork"].notna() & (fail["true_fork"] >= 0)]
+    if len(labelled) and labelled["command_fork"].notna().all():
+        return "command_fork"
+    return "true_fork"

@@ -6,7 +6,7 @@ RoboMimic layout (robomimic docs, "Dataset Structure"):
     data/demo_N.attrs["num_samples"], ["model_file"] (MJCF xml)
     mask/<filter_key>                       array of demo names (bytes)
 Ground truth written by lerobot-fork's generator, when present: demo attrs lerobot_fork_pair_id,
-lerobot_fork_role, lerobot_fork_true_fork, lerobot_fork_failure_mode.
+lerobot_fork_role, lerobot_fork_true_fork, lerobot_fork_command_fork, lerobot_fork_failure_mode.
 
 Each demo is read with one h5py read per key and checked with vectorised numpy (no per-frame Python).
 """
@@ -30,6 +30,7 @@ GROUND_TRUTH_ATTRS = {  # sidecar field -> demo attribute written by the generat
     "pair_id": "lerobot_fork_pair_id",
     "role": "lerobot_fork_role",
     "true_fork": "lerobot_fork_true_fork",
+    "command_fork": "lerobot_fork_command_fork",
     "failure_mode": "lerobot_fork_failure_mode",
 }
 ROLES = ("success", "failure")
@@ -313,7 +314,7 @@ class RobomimicReader:
             key = f"attrs/{attr}"
             if raw is None:
                 values[field] = None
-            elif field in ("pair_id", "true_fork"):
+            elif field in ("pair_id", "true_fork", "command_fork"):
                 value = np.asarray(raw)
                 if value.ndim != 0 or value.dtype.kind not in "iu":
                     raise ForkError(

@@ -4,7 +4,8 @@
      "source": {"file": str, "sha256": str, "env_args": dict, "adapter": str},
      "episodes": [{"episode_index": int, "source_demo": str, "success": bool, "return": float,
                    "masks": [str], "init_state": [float], "model_file": str, "pair_id": int | null,
-                   "role": "success" | "failure", "true_fork": int | null, "failure_mode": str | null}, ...]}
+                   "role": "success" | "failure", "true_fork": int | null, "failure_mode": str | null,
+                   "command_fork": int | null (optional: sidecars from before it existed lack it)}, ...]}
 
 Episodes are listed in episode_index order, 0..N-1, one per dataset episode.
 """
@@ -36,6 +37,7 @@ _EPISODE_FIELDS = {  # field -> (types, may be null)
     "true_fork": (int, True),
     "failure_mode": (str, True),
 }
+_OPTIONAL_EPISODE_FIELDS = {"command_fork": (int, True)}  # absent in sidecars written before it existed
 
 
 def write_sidecar(root: Path, sidecar: dict) -> Path:
@@ -102,8 +104,10 @@ def file_sha256(path: Path, chunk_bytes: int = 1 << 20) -> str:
 def _validate_episode(episode, position: int, where) -> None:
     if not isinstance(episode, dict):
         raise ForkError("episode record must be an object", file=where, episode=position)
-    for field, (kind, nullable) in _EPISODE_FIELDS.items():
+    for field, (kind, nullable) in (_EPISODE_FIELDS | _OPTIONAL_EPISODE_FIELDS).items():
         if field not in episode:
+            if field in _OPTIONAL_EPISODE_FIELDS:
+                continue
             raise ForkError("missing field", file=where, episode=position, key=field)
         value = episode[field]
         if value is None and nullable:

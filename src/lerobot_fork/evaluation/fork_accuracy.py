@@ -1,5 +1,10 @@
 """`lerobot-fork evaluate-forks`: error of the mined failure fork tau_f against the recorded true fork, per
-failure mode, per miner preset and per alignment."""
+failure mode, per miner preset and per alignment.
+
+Two recorded truths (docs/fork_accuracy.md, "Which fork is true"): `command_fork` (default), the first step at
+which the failure's noise-free command leaves the expert's at the same observation, and `true_fork`, the step
+at which the failure behaviour takes over. They differ where the behaviour switch changes nothing at first
+(wrong_bin lifting like the expert, a miss re-aim while the position command is clipped)."""
 
 from __future__ import annotations
 
@@ -18,7 +23,7 @@ from lerobot_fork.errors import ForkError
 
 @dataclass(frozen=True)
 class ForkAccuracy:
-    per_pair: pd.DataFrame  # one row per (preset, align, pair): tau_f, true_fork, error, failure_mode
+    per_pair: pd.DataFrame  # one row per (preset, align, pair): tau_f, true_fork, command_fork, error vs truth
     summary: pd.DataFrame  # one row per (preset, align, failure_mode incl. "all")
 
 
@@ -29,9 +34,12 @@ def summarize_errors(errors: np.ndarray) -> dict:
             "beyond_20": int(np.sum(a > 20)), "mean_signed": float(np.mean(errors))}
 
 
+TRUTHS = ("command_fork", "true_fork")
+
+
 def evaluate_forks(repo_id: str, root: Path, presets=("paper",), aligns=("time", "dtw"), *, space="state",
                    encoder=None, encoder_weights=None, cameras=None, device="cpu", quaternion_continuity=True,
-                   progress=True) -> ForkAccuracy:
+                   truth="command_fork", progress=True) -> ForkAccuracy:
     from lerobot_fork.curation.observations import mining_arrays
     from lerobot_fork.datasets.sidecar import read_sidecar
     from lerobot_fork.latent.observation_space import open_dataset
@@ -41,33 +49,41 @@ def evaluate_forks(repo_id: str, root: Path, presets=("paper",), aligns=("time",
     sidecar = read_sidecar(root)
     records = sidecar["episodes"]
     pairs = pair_episodes(records, file=root / "meta" / "lerobot_fork.json").pairs
-    truth = [(pid, s, f) for pid, s, f, _ in pairs if records[f].get("true_fork") is not None
-             and records[f]["true_fork"] >= 0]
-    if not truth:
+    if truth not in TRUTHS:
+        raise ForkError(f"truth must be one of {TRUTHS}, found {truth!r}")
+    where = root / "meta" / "lerobot_fork.json"
+    labelled = [(pid, s, f) for pid, s, f, _ in pairs if records[f].get("true_fork") is not None
+                and records[f]["true_fork"] >= 0]
+    if not labelled:
         raise ForkError("no failure episode carries a true fork (sidecar key true_fork); generate the data with "
-                        "`lerobot-fork generate can-paired` and convert it", file=root / "meta" / "lerobot_fork.json",
-                        key="true_fork")
+                        "`lerobot-fork generate can-paired` and convert it", file=where, key="true_fork")
+    for _, _, f in labelled:
+        if records[f].get(truth) is None or records[f][truth] < 0:
+            raise ForkError(f"failure episode has no {truth} (generator version 1 files lack command_fork: "
+                            "regenerate, or pass --truth true_fork)", file=where, episode=f, key=truth)
+    truth_pairs = labelled
     obs, act = mining_arrays(dataset, sidecar, space=space, encoder=encoder, encoder_weights=encoder_weights,
                              cameras=cameras, device=device, quaternion_continuity=quaternion_continuity,
                              progress=progress)
-    arrays = [(obs[s], act[s], obs[f], act[f]) for _, s, f in truth]
+    arrays = [(obs[s], act[s], obs[f], act[f]) for _, s, f in truth_pairs]
     rows = []
     for preset in presets:
         for align in aligns:
             config = get_preset(preset).replace(align=align)
-            forks = mine_pairs(arrays, config, [pid for pid, _, _ in truth])
-            for k, (pid, s, f) in enumerate(truth):
-                true = int(records[f]["true_fork"])
+            forks = mine_pairs(arrays, config, [pid for pid, _, _ in truth_pairs])
+            for k, (pid, s, f) in enumerate(truth_pairs):
+                true = int(records[f][truth])
                 rows.append({"preset": preset, "align": align, "space": space,
                          "quaternion_continuity": quaternion_continuity, "pair_id": int(pid),
                              "failure_episode": int(f), "failure_mode": records[f].get("failure_mode") or "unknown",
-                             "tf": int(forks.tf[k]), "tau_f": int(forks.tau_f[k]), "true_fork": true,
+                             "tf": int(forks.tf[k]), "tau_f": int(forks.tau_f[k]), "truth": truth,
+                             "true_fork": int(records[f]["true_fork"]), "command_fork": records[f].get("command_fork"),
                              "error": int(forks.tau_f[k]) - true, "fallback": bool(forks.fallback[k])})
     per_pair = pd.DataFrame(rows)
     summary = []
     for (preset, align), group in per_pair.groupby(["preset", "align"], sort=False):
         for mode, sub in [("all", group), *sorted(group.groupby("failure_mode"))]:
-            summary.append({"preset": preset, "align": align, "space": space, "failure_mode": mode,
+            summary.append({"preset": preset, "align": align, "space": space, "truth": truth, "failure_mode": mode,
                             **summarize_errors(sub["error"].to_numpy()), "fallback_rate": float(sub["fallback"].mean())})
     return ForkAccuracy(per_pair, pd.DataFrame(summary))
 
@@ -103,7 +119,7 @@ def write_fork_accuracy(result: ForkAccuracy, out_dir: Path) -> Path:
     axes[0].set_ylim(0, 1.05)
     axes[0].axhline(0.97, color="k", ls=":", lw=1)
     axes[0].legend(fontsize=7, frameon=False)
-    axes[1].set_xlabel("mined tau_f - true fork (steps, clipped to +-40)")
+    axes[1].set_xlabel(f"mined tau_f - {result.summary['truth'].iloc[0]} (steps, clipped to +-40)")
     axes[1].set_ylabel("failures")
     axes[1].legend(fontsize=7, frameon=False)
     fig.tight_layout()
@@ -115,7 +131,7 @@ def write_fork_accuracy(result: ForkAccuracy, out_dir: Path) -> Path:
 
 
 def _markdown(summary: pd.DataFrame) -> str:
-    cols = ["preset", "align", "failure_mode", "pairs", "median_abs", "mean_abs", "within_4", "within_8", "max_abs",
+    cols = ["preset", "align", "truth", "failure_mode", "pairs", "median_abs", "mean_abs", "within_4", "within_8", "max_abs",
             "beyond_20", "mean_signed", "fallback_rate"]
     lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     for r in summary[cols].itertuples(index=False):

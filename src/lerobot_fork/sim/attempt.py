@@ -38,6 +38,8 @@ class Attempt:
     obs: dict[str, np.ndarray]  # key -> [T, d] observation before each action
     next_obs: dict[str, np.ndarray]  # key -> [T, d] observation after each action
     fork: int  # step whose progress first reaches the plan's threshold (-1: never)
+    command_fork: int  # failure: first step from `fork` on whose noise-free command differs from the expert's
+    #                    at the same observation (expert.commands_differ); success: = fork; -1: never
     failure_mode: str  # "" for successes
     behaved: bool  # a success that ends solved / a failure that failed as its mode intends
     timed_out: bool
@@ -61,7 +63,10 @@ def run_attempt(
 ) -> Attempt:
     """Run the expert from `init_state`. A success follows `decide` throughout and stops a few steps after the
     task is solved; a failure switches to the plan's failure behaviour at its fork and stops when that ends.
-    The fork step is recorded in both roles from the same progress threshold."""
+    The fork step is recorded in both roles from the same progress threshold; a failure also records where its
+    commands first leave the expert's (`command_fork`: the behaviour switch can be invisible for a while, e.g.
+    wrong_bin lifts like the expert, and a miss's re-aim changes nothing while the position command is
+    clipped at the attempt's speed)."""
     style = ex.Style.draw(rng)
     extra_after_success = int(rng.integers(1, 6))
     behaviour_rng = np.random.default_rng(rng.integers(2**63))
@@ -70,7 +75,7 @@ def run_attempt(
     spec = plan.spec
 
     states, actions, rewards, obs_seq, next_seq, phases, trace = [], [], [], [], [], [], []
-    fork, behaviour, solved_at, timed_out = -1, None, None, True
+    fork, command_fork, behaviour, solved_at, timed_out = -1, -1, None, None, True
     for t in range(max_steps):
         view = ex.View.from_obs(obs)
         trace.append(view)
@@ -83,6 +88,10 @@ def run_attempt(
         if behaviour is not None:
             decision = behaviour.act(view)
             action = ex.to_action(view, decision, behaviour.style, rng)
+            if command_fork < 0:
+                expert_cmd = ex.command(view, ex.decide(view, scene, style), style)
+                if ex.commands_differ(ex.command(view, decision, behaviour.style), expert_cmd, style):
+                    command_fork = t
         else:
             decision = ex.decide(view, scene, style)
             action = ex.to_action(view, decision, style, rng)
@@ -126,6 +135,7 @@ def run_attempt(
         obs={k: np.stack([o[k] for o in obs_seq]) for k in LOWDIM_KEYS},
         next_obs={k: np.stack([o[k] for o in next_seq]) for k in LOWDIM_KEYS},
         fork=fork,
+        command_fork=fork if role == SUCCESS else command_fork,
         failure_mode=plan.mode if role == FAILURE else "",
         behaved=behaved,
         timed_out=timed_out,

@@ -195,15 +195,31 @@ def quat_error_axisangle(q_goal: np.ndarray, q: np.ndarray) -> np.ndarray:
     return d[:3] / sin_half * angle
 
 
+def command(view: View, decision: Decision, style: Style) -> np.ndarray:
+    """The noise-free 7-D OSC_POSE command toward the decision's goal, with the attempt's gain and speed.  # [7]"""
+    cmd = np.zeros(7)
+    cmd[:3] = np.clip(style.gain * (decision.goal - view.eef), -style.max_speed, style.max_speed)
+    cmd[3:6] = np.clip(ROT_GAIN * quat_error_axisangle(DOWN_QUAT, view.eef_quat), -ROT_CLIP, ROT_CLIP)
+    cmd[6] = decision.grip
+    return cmd
+
+
 def to_action(view: View, decision: Decision, style: Style, rng: np.random.Generator) -> np.ndarray:
-    """7-D OSC_POSE delta action toward the decision's goal, with the attempt's gain, speed and noise.  # [7]"""
-    action = np.zeros(7)
-    action[:3] = np.clip(style.gain * (decision.goal - view.eef), -style.max_speed, style.max_speed)
+    """`command` plus the attempt's Gaussian noise, clipped to [-1, 1].  # [7]"""
+    action = command(view, decision, style)
     action[:3] += rng.normal(0.0, style.noise, 3)
-    action[3:6] = np.clip(ROT_GAIN * quat_error_axisangle(DOWN_QUAT, view.eef_quat), -ROT_CLIP, ROT_CLIP)
     action[3:6] += rng.normal(0.0, style.rot_noise, 3)
-    action[6] = decision.grip
     return np.clip(action, -1.0, 1.0)
+
+
+def commands_differ(a: np.ndarray, b: np.ndarray, style: Style) -> bool:
+    """Two noise-free commands differ by more than the attempt's own noise: a position or rotation column by
+    more than its noise std, or the gripper command at all."""
+    return bool(
+        np.any(np.abs(a[:3] - b[:3]) > style.noise)
+        or np.any(np.abs(a[3:6] - b[3:6]) > style.rot_noise)
+        or a[6] != b[6]
+    )
 
 
 # ---------------------------------------------------------------- progress (where a fork may fall)

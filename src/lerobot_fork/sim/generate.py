@@ -28,7 +28,7 @@ from lerobot_fork.sim import expert as ex
 from lerobot_fork.sim.attempt import FAILURE, SUCCESS, Attempt, ForkPlan, run_attempt
 from lerobot_fork.sim.robomimic_file import TIMING_ATTR, demo_name, write_demo, write_header, write_masks
 
-GENERATOR_VERSION = 1
+GENERATOR_VERSION = 2  # 2: demos also carry lerobot_fork_command_fork (the recorded data are unchanged)
 MAX_ATTEMPT_REDRAWS = 6  # per role and initial state
 MAX_INITIAL_STATES = 6  # per pair
 HDF5_LIBVER = ("v110", "v110")  # compact chunk indexes (files about 20 % smaller); readable by HDF5 >= 1.10
@@ -212,6 +212,7 @@ def generate_can_paired(
     mode_counts = {m: 0 for m in modes}
     lengths = {SUCCESS: [], FAILURE: []}
     forks = {SUCCESS: [], FAILURE: []}
+    command_lags = {m: [] for m in modes}  # failure: command_fork - fork
     masks = {"train": [], "valid": []}
     total = 0
     try:
@@ -228,11 +229,14 @@ def generate_can_paired(
                         states=attempt.states, actions=attempt.actions, rewards=attempt.rewards,
                         dones=attempt.dones, obs=attempt.obs, next_obs=attempt.next_obs,
                         model_xml=pair.model_xml, pair_id=pair.pair_id, role=attempt.role,
-                        true_fork=attempt.fork, failure_mode=attempt.failure_mode, compression=compression,
+                        true_fork=attempt.fork, command_fork=attempt.command_fork,
+                        failure_mode=attempt.failure_mode, compression=compression,
                     )  # fmt: skip
                     masks["valid" if pair.pair_id in valid else "train"].append(name)
                     lengths[attempt.role].append(attempt.length)
                     forks[attempt.role].append(attempt.fork)
+                    if attempt.role == FAILURE and attempt.fork >= 0 and attempt.command_fork >= 0:
+                        command_lags[attempt.failure_mode].append(attempt.command_fork - attempt.fork)
                     total += attempt.length
                 for key, count in pair.redraws.items():
                     redraws[key] += count
@@ -277,5 +281,6 @@ def generate_can_paired(
         "lengths": {role: _summary(v) for role, v in lengths.items()},
         "true_forks": {role: _summary([x for x in v if x >= 0]) for role, v in forks.items()},
         "success_forks_undefined": int(sum(x < 0 for x in forks[SUCCESS])),
+        "command_fork_lag": {m: _summary(v) for m, v in command_lags.items() if v},
         **timing,
     }

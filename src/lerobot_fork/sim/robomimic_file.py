@@ -5,7 +5,9 @@ ground truth of generated pairs, kept where robomimic readers ignore it (demo an
     data/demo_N/
         attrs: num_samples, model_file (MJCF xml, indentation stripped),
                lerobot_fork_pair_id (int), lerobot_fork_role ("success" | "failure"),
-               lerobot_fork_true_fork (int step in this demo; -1 if undefined),
+               lerobot_fork_true_fork (int step in this demo where the failure behaviour takes over; -1 if
+                 undefined), lerobot_fork_command_fork (int: failures, the first step from the true fork on
+                 whose noise-free command differs from the expert's; successes, = true_fork),
                lerobot_fork_failure_mode (str; "" for successes)
         states [T, S] f8, actions [T, 7] f8, rewards [T] f8, dones [T] i8,
         obs/<key> [T, d] f8, next_obs/<key> [T, d] f8   (images: [T, H, W, 3] u1)
@@ -23,6 +25,7 @@ import numpy as np
 PAIR_ID_ATTR = "lerobot_fork_pair_id"
 ROLE_ATTR = "lerobot_fork_role"
 TRUE_FORK_ATTR = "lerobot_fork_true_fork"
+COMMAND_FORK_ATTR = "lerobot_fork_command_fork"
 FAILURE_MODE_ATTR = "lerobot_fork_failure_mode"
 GENERATOR_ATTR = "lerobot_fork_generator"
 TIMING_ATTR = "lerobot_fork_generator_timing"  # wall-clock figures, kept apart so GENERATOR_ATTR is reproducible
@@ -69,6 +72,7 @@ def write_demo(
     role: str,
     true_fork: int,
     failure_mode: str,
+    command_fork: int | None = None,
     compression: str | None = "gzip",
 ) -> h5py.Group:
     demo = data.create_group(name)
@@ -85,6 +89,8 @@ def write_demo(
     demo.attrs[PAIR_ID_ATTR] = int(pair_id)
     demo.attrs[ROLE_ATTR] = role
     demo.attrs[TRUE_FORK_ATTR] = int(true_fork)
+    if command_fork is not None:
+        demo.attrs[COMMAND_FORK_ATTR] = int(command_fork)
     demo.attrs[FAILURE_MODE_ATTR] = failure_mode
     return demo
 
@@ -105,7 +111,8 @@ def write_masks(f: h5py.File, masks: dict[str, list[str]]) -> None:
 
 
 def read_ground_truth(path) -> list[dict]:
-    """The generator's ground truth per demo, in file order: name, pair_id, role, true_fork, failure_mode."""
+    """The generator's ground truth per demo, in file order: name, pair_id, role, true_fork, command_fork (None in
+    files from before it was recorded), failure_mode."""
     with h5py.File(path, "r") as f:
         names = sorted(f["data"].keys(), key=lambda n: int(n.split("_")[-1]))
         return [
@@ -114,6 +121,8 @@ def read_ground_truth(path) -> list[dict]:
                 "pair_id": int(f["data"][n].attrs[PAIR_ID_ATTR]),
                 "role": str(f["data"][n].attrs[ROLE_ATTR]),
                 "true_fork": int(f["data"][n].attrs[TRUE_FORK_ATTR]),
+                "command_fork": (int(f["data"][n].attrs[COMMAND_FORK_ATTR])
+                                 if COMMAND_FORK_ATTR in f["data"][n].attrs else None),
                 "failure_mode": str(f["data"][n].attrs[FAILURE_MODE_ATTR]),
             }
             for n in names
