@@ -1,10 +1,10 @@
-"""The action-onset rule (selection "action_onset", presets action_onset / action_onset_can)."""
+"""The action-onset rule (selection "action_onset", presets action_onset / action_onset_can / action_cusum_can)."""
 
 import numpy as np
 import pytest
 
 from lerobot_fork.core import MinerConfig, get_preset, mine_pair, mine_pairs
-from lerobot_fork.core.action_onset import behaviour_divergence, onset_above_floor
+from lerobot_fork.core.action_onset import behaviour_divergence, cusum_onset, onset_above_floor
 from lerobot_fork.core.align import dtw_ranges
 from lerobot_fork.core.config import PRESETS
 from lerobot_fork.core.synthetic import planted_pair
@@ -31,6 +31,20 @@ def test_onset_above_floor_skips_short_runs_and_falls_back_to_the_argmax():
     assert onset_above_floor(e, 0.2, 3, 0.1) == (4, False)
 
 
+def test_cusum_onset_finds_where_a_sustained_disagreement_starts():
+    # a 2-frame blip of 0.5 accumulates 0.8 above the reference 0.1 (< height 1.0) and has drained away by
+    # frame 10; the sustained run from frame 12 crosses 1.0 at frame 15 and is dated to its first frame
+    e = np.array([0.0, 0.5, 0.5] + [0.0] * 9 + [0.3, 0.4, 0.4, 0.4, 0.0])
+    assert cusum_onset(e, 0.1, 1.0) == (12, False)
+    assert cusum_onset(np.concatenate([e[:6], e[12:]]), 0.1, 1.0) == (1, False)  # not drained: one excursion
+    assert cusum_onset(e, 0.1, 0.7) == (1, False)  # a lower height takes the blip
+    # a faint drift (0.15 against reference 0.1) needs 20 frames to reach 1.0: too short here -> argmax
+    drift = np.full(15, 0.15)
+    drift[3] = 0.2
+    assert cusum_onset(drift, 0.1, 1.0) == (3, True)
+    assert cusum_onset(np.full(30, 0.15), 0.1, 1.0) == (0, False)
+
+
 def test_dtw_ranges_on_identical_and_repeated_sequences():
     x = np.arange(6.0)[:, None]
     lo, hi = dtw_ranges(x, x)
@@ -46,23 +60,35 @@ def test_behaviour_divergence_direction_damping_and_commands():
     lo = hi = np.arange(t)
     act_s = np.tile([1.0, 0.0, -1.0], (t, 1))
     act_f = act_s.copy()
-    e = behaviour_divergence(act_f, act_s, lo, hi, cols(0, 1), cols(2), 0.2, 0, 0)
+    e = behaviour_divergence(act_f, act_s, lo, hi, cols(0, 1), cols(2), 0.2, 0, 0, 0.0)
     assert np.all(e == 0.0)
     act_f[5:, :2] = [-1.0, 0.0]  # opposite direction: |u_f - u_s| / 2 = 1, damped by 1 / 1.2
     act_f[2, 2] = 1.0  # the command flips for one frame
-    e = behaviour_divergence(act_f, act_s, lo, hi, cols(0, 1), cols(2), 0.2, 0, 0)
+    e = behaviour_divergence(act_f, act_s, lo, hi, cols(0, 1), cols(2), 0.2, 0, 0, 0.0)
     assert np.allclose(e[5:], 1.0 / 1.2) and e[2] == 1.0 and np.all(e[[0, 1, 3, 4]] == 0.0)
     # a command flip two frames ahead of the success's own flip is forgiven by a tolerance of 2
     act_s2 = act_s.copy()
     act_s2[4:, 2] = 1.0
     act_f2 = act_s.copy()
     act_f2[2:, 2] = 1.0
-    strict = behaviour_divergence(act_f2, act_s2, lo, hi, NONE, cols(2), 0.2, 0, 0)
-    loose = behaviour_divergence(act_f2, act_s2, lo, hi, NONE, cols(2), 0.2, 0, 2)
+    strict = behaviour_divergence(act_f2, act_s2, lo, hi, NONE, cols(2), 0.2, 0, 0, 0.0)
+    loose = behaviour_divergence(act_f2, act_s2, lo, hi, NONE, cols(2), 0.2, 0, 2, 0.0)
     assert strict[2] == strict[3] == 1.0 and np.all(loose == 0.0)
     # near-zero actions do not count as disagreement
     tiny_f, tiny_s = np.tile([1e-4, 0.0], (t, 1)), np.tile([-1e-4, 0.0], (t, 1))
-    assert behaviour_divergence(tiny_f, tiny_s, lo, hi, cols(0, 1), NONE, 0.2, 0, 0).max() < 1e-3
+    assert behaviour_divergence(tiny_f, tiny_s, lo, hi, cols(0, 1), NONE, 0.2, 0, 0, 0.0).max() < 1e-3
+
+
+def test_the_action_size_term():
+    # same direction, half the speed: the direction term is 0; the size term is |(1,0) - (0.5,0)| / scale
+    act_f = np.array([[1.0, 0.0], [1.0, 0.0]])
+    act_s = np.array([[0.5, 0.0], [0.5, 0.0]])
+    lo = hi = np.arange(2)
+    assert behaviour_divergence(act_f, act_s, lo, hi, cols(0, 1), NONE, 0.2, 0, 0, 0.0).max() == 0.0
+    np.testing.assert_allclose(behaviour_divergence(act_f, act_s, lo, hi, cols(0, 1), NONE, 0.2, 0, 0, 2.5), 0.2)
+    # the term takes the closest success action in the window, like the direction term
+    act_s[1] = [1.0, 0.0]
+    np.testing.assert_allclose(behaviour_divergence(act_f, act_s, lo, hi, cols(0, 1), NONE, 0.2, 1, 0, 2.5), 0.0)
 
 
 def test_action_onset_on_a_hand_built_pair():
@@ -77,8 +103,12 @@ def test_action_onset_on_a_hand_built_pair():
     assert res.jmap[res.tau_s] <= res.tau_f and res.score.shape == (12,) and res.keep_len == 12  # min_prefix 12
 
 
-def test_action_onset_finds_planted_forks():
-    errors = planted_fork_errors(get_preset("action_onset"))
+@pytest.mark.parametrize("preset", ["action_onset", "action_cusum_can"])
+def test_action_onset_finds_planted_forks(preset):
+    config = get_preset(preset)
+    if preset == "action_cusum_can":  # the planted pairs are 6-D with 3-D actions, not the Can layout
+        config = config.replace(obs_dims=None, action_dims=None, discrete_action_dims=())
+    errors = planted_fork_errors(config)
     assert np.median(errors) <= 1 and np.mean(errors <= 4) >= 0.9, errors
 
 
@@ -104,3 +134,10 @@ def test_action_knobs_leave_the_paper_hash_alone_and_presets_are_documented():
         assert PRESETS[name].doc and PRESETS[name].config.selection == "action_onset"
     can = PRESETS["action_onset_can"].config
     assert can.action_dims == (0, 1, 2) and can.discrete_action_dims == (6,)
+    cusum = PRESETS["action_cusum_can"].config
+    assert cusum.replace(action_raw_scale=0.0, onset_detector="run") == can and cusum.hash() != can.hash()
+    assert PRESETS["action_cusum_can"].doc
+    with pytest.raises(ForkError, match="onset_detector"):
+        MinerConfig(onset_detector="page")
+    with pytest.raises(ForkError, match="cusum_height"):
+        MinerConfig(cusum_height=0.0)

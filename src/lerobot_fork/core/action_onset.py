@@ -32,8 +32,9 @@ from lerobot_fork.core.align import dtw_ranges, zscore_pair
 
 
 @numba.njit(cache=True)
-def behaviour_divergence(act_f, act_s, lo, hi, dir_cols, disc_cols, eps, tol, tol_disc):
-    """-> e [Tf] (see module doc). dir_cols / disc_cols: int64 column indices (either may be empty)."""
+def behaviour_divergence(act_f, act_s, lo, hi, dir_cols, disc_cols, eps, tol, tol_disc, raw_scale):
+    """-> e [Tf] (see module doc). dir_cols / disc_cols: int64 column indices (either may be empty);
+    raw_scale 0 leaves the magnitude term out."""
     tf, ts = act_f.shape[0], act_s.shape[0]
     nf = np.zeros(tf)
     ns = np.zeros(ts)
@@ -54,9 +55,15 @@ def behaviour_divergence(act_f, act_s, lo, hi, dir_cols, disc_cols, eps, tol, to
     e = np.zeros(tf)
     for i in range(tf):
         best_dir = 0.0
+        best_raw = np.inf
         if dir_cols.shape[0] > 0:
             best_dir = np.inf
             for j in range(max(lo[i] - tol, 0), min(hi[i] + tol, ts - 1) + 1):
+                if raw_scale > 0.0:
+                    r = 0.0
+                    for c in dir_cols:
+                        r += (act_f[i, c] - act_s[j, c]) ** 2
+                    best_raw = min(best_raw, math.sqrt(r))
                 m = min(nf[i], ns[j])
                 if m <= 0.0:
                     d = 0.0
@@ -77,6 +84,8 @@ def behaviour_divergence(act_f, act_s, lo, hi, dir_cols, disc_cols, eps, tol, to
                         d = max(d, abs(act_f[i, disc_cols[q]] - act_s[j, disc_cols[q]]) / span[q])
                 best_disc = min(best_disc, d)
         e[i] = max(best_dir, best_disc)
+        if raw_scale > 0.0 and dir_cols.shape[0] > 0:
+            e[i] = max(e[i], best_raw / raw_scale)
     return e
 
 
@@ -104,8 +113,28 @@ def onset_above_floor(e, threshold, run, floor):
 
 
 @numba.njit(cache=True)
+def cusum_onset(e, reference, height):
+    """-> (index, fallback): one-sided CUSUM S_i = max(0, S_(i-1) + e_i - reference); at the first i with
+    S_i > height, the first frame of that excursion (where S last left 0); argmax of e (fallback) if S never
+    gets there. A sustained disagreement is found however it starts; a short or faint one is forgiven.
+
+    >>> cusum_onset(np.array([0.0, 0.3, 0.0, 0.0, 0.2, 0.5, 0.6, 0.1]), 0.1, 0.8)
+    (4, False)
+    """
+    s = 0.0
+    start = 0
+    for i in range(e.shape[0]):
+        if s == 0.0:
+            start = i
+        s = max(0.0, s + e[i] - reference)
+        if s > height:
+            return start, False
+    return int(np.argmax(e)), True
+
+
+@numba.njit(cache=True)
 def mine_action_onset(os_, as_, of_, af_, use_dtw, dir_cols, disc_cols, eps, tol, tol_disc, threshold, run,
-                      floor):
+                      floor, raw_scale, use_cusum, reference, height):
     """One pair -> (jmap [Ts], d_o [Ts], e_success [Ts], candidates [Ts], tau_s, tau_f, fallback).
     use_dtw False: failure frame i is matched to success frame round(i (Ts-1)/(Tf-1)) alone."""
     xs, xf = zscore_pair(os_, of_)
@@ -117,8 +146,11 @@ def mine_action_onset(os_, as_, of_, af_, use_dtw, dir_cols, disc_cols, eps, tol
         for i in range(tf):
             lo[i] = int(np.rint(i * (ts - 1) / (tf - 1))) if tf > 1 else 0
         hi = lo.copy()
-    e = behaviour_divergence(af_, as_, lo, hi, dir_cols, disc_cols, eps, tol, tol_disc)
-    tau_f, fallback = onset_above_floor(e, threshold, run, floor)
+    e = behaviour_divergence(af_, as_, lo, hi, dir_cols, disc_cols, eps, tol, tol_disc, raw_scale)
+    if use_cusum:
+        tau_f, fallback = cusum_onset(e, reference, height)
+    else:
+        tau_f, fallback = onset_above_floor(e, threshold, run, floor)
     ts = os_.shape[0]
     jmap = np.full(ts, -1, np.int64)
     for i in range(xf.shape[0]):
@@ -139,4 +171,4 @@ def mine_action_onset(os_, as_, of_, af_, use_dtw, dir_cols, disc_cols, eps, tol
             s += t * t
         d_o[j] = math.sqrt(s)
         score[j] = e[jmap[j]]
-    return jmap, d_o, score, score > threshold, lo[tau_f], tau_f, fallback
+    return jmap, d_o, score, score > (reference if use_cusum else threshold), lo[tau_f], tau_f, fallback

@@ -13,6 +13,7 @@ from lerobot_fork.errors import ForkError
 ALIGNMENTS = ("time", "dtw")
 SELECTIONS = ("earliest", "argmax_candidate", "argmax", "onset", "action_onset")
 DTW_STEPS = ("slope2", "symmetric")
+ONSET_DETECTORS = ("run", "cusum")
 
 
 @dataclass(frozen=True)
@@ -42,6 +43,10 @@ class MinerConfig:
     action_tolerance: int = 1  # success frames either side of the aligned range searched for the direction
     discrete_tolerance: int = 3  # ... and for the commands
     onset_floor: float = 0.1  # walk the onset back while the divergence stays above this
+    action_raw_scale: float = 0.0  # > 0: also |a_f - a_s| over action_dims / this (magnitude, not only direction)
+    onset_detector: str = "run"  # run: onset_threshold for onset_run frames | cusum: cusum_reference/height
+    cusum_reference: float = 0.12  # divergence that a CUSUM forgives per frame
+    cusum_height: float = 1.6  # accumulated divergence above the reference that counts as a fork
 
     def __post_init__(self):
         if self.chunk < 1 or self.future < 0 or self.smooth_width < 1 or self.min_prefix < 0:
@@ -75,6 +80,11 @@ class MinerConfig:
         if self.action_eps < 0 or self.action_tolerance < 0 or self.discrete_tolerance < 0:
             raise ForkError(f"action_eps, action_tolerance and discrete_tolerance must be >= 0, got "
                             f"{self.action_eps}, {self.action_tolerance}, {self.discrete_tolerance}")
+        if self.onset_detector not in ONSET_DETECTORS:
+            raise ForkError(f"onset_detector must be one of {ONSET_DETECTORS}, got {self.onset_detector!r}")
+        if self.action_raw_scale < 0 or self.cusum_reference < 0 or not self.cusum_height > 0:
+            raise ForkError(f"action_raw_scale >= 0, cusum_reference >= 0 and cusum_height > 0 required, got "
+                            f"{self.action_raw_scale}, {self.cusum_reference}, {self.cusum_height}")
         if not self.onset_threshold > 0 or self.onset_run < 1:
             raise ForkError(f"onset_threshold > 0 and onset_run >= 1 required, got {self.onset_threshold}, "
                             f"{self.onset_run}")
@@ -103,7 +113,8 @@ class MinerConfig:
 
 _LATER_KNOBS = {"obs_dims": None, "onset_threshold": 1.5, "onset_run": 3, "action_dims": None,
                 "discrete_action_dims": (), "action_eps": 0.2, "action_tolerance": 1, "discrete_tolerance": 3,
-                "onset_floor": 0.1}
+                "onset_floor": 0.1, "action_raw_scale": 0.0, "onset_detector": "run", "cusum_reference": 0.12,
+                "cusum_height": 1.6}
 
 
 @dataclass(frozen=True)
@@ -206,6 +217,21 @@ PRESETS.update({
                               discrete_action_dims=CAN_OSC_GRIPPER_DIMS),
         "action_onset on the Can layout: positions and finger opening aligned (no quaternions), OSC "
         "translation compared by direction, the gripper command as a discrete command. Not in the paper.",
+    ),
+})
+
+# Action CUSUM (docs/fork_accuracy.md): the action-onset divergence plus the size of the action difference
+# (L2 over the translation columns / 2.5, so a change of speed or a re-aim at full speed counts too), with a
+# one-sided CUSUM instead of the threshold run: a fork is where the first excursion that accumulates 1.6
+# above 0.12 per frame begins. 2.5, 0.12 and 1.6 (the middle of the plateau 1.3-2.0) were chosen on the even
+# pair ids of the 100-pair mixed-mode file and of the 100-pair toss file (odd ids held out).
+PRESETS.update({
+    "action_cusum_can": Preset(
+        PRESETS["action_onset_can"].config.replace(action_raw_scale=2.5, onset_detector="cusum",
+                                                   cusum_reference=0.12, cusum_height=1.6),
+        "action_onset_can with the action-size term (L2 translation difference / 2.5) and a CUSUM detector "
+        "(reference 0.12, height 1.6): fork = start of the first sustained disagreement. Needs the Can state "
+        "and OSC action layout. Not in the paper.",
     ),
 })
 

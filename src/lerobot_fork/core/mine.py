@@ -120,13 +120,13 @@ def _mine_batch(obs_s, act_s, obs_f, act_f, off_s, off_f, use_dtw, radius, slope
 
 @numba.njit(cache=True)
 def _mine_batch_action(obs_s, act_s, obs_f, act_f, off_s, off_f, use_dtw, dir_cols, disc_cols, eps, tol,
-                       tol_disc, threshold, run, floor, jmaps, d_o, d_a, d_p, raw, sm, mask, n_out, idx_out,
-                       tau_f_out, fb_out):
+                       tol_disc, threshold, run, floor, raw_scale, use_cusum, reference, height, jmaps, d_o, d_a,
+                       d_p, raw, sm, mask, n_out, idx_out, tau_f_out, fb_out):
     for k in range(off_s.shape[0] - 1):
         a, b, c, d = off_s[k], off_s[k + 1], off_f[k], off_f[k + 1]
         jm, x0, e, cand, tau_s, tau_f, fb = mine_action_onset(
             obs_s[a:b], act_s[a:b], obs_f[c:d], act_f[c:d], use_dtw, dir_cols, disc_cols, eps, tol, tol_disc,
-            threshold, run, floor)
+            threshold, run, floor, raw_scale, use_cusum, reference, height)
         jmaps[a:b] = jm
         d_o[a:b] = x0
         d_a[a:b] = e
@@ -292,6 +292,8 @@ def mine_packed(obs_s, act_s, obs_f, act_f, len_s, len_f, config: MinerConfig = 
         _mine_batch_action(*flat_in, off_s, off_f, config.align == "dtw", dirs, disc, float(config.action_eps),
                            int(config.action_tolerance), int(config.discrete_tolerance),
                            float(config.onset_threshold), int(config.onset_run), float(config.onset_floor),
+                           float(config.action_raw_scale), config.onset_detector == "cusum",
+                           float(config.cusum_reference), float(config.cusum_height),
                            jmaps, *sig, mask, n_valid, idx, tau_f, fallback)
     else:
         _mine_batch(*flat_in, off_s, off_f, config.align == "dtw", config.dtw_radius, config.dtw_step == "slope2",
