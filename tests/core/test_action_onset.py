@@ -12,6 +12,7 @@ from lerobot_fork.errors import ForkError
 from lerobot_fork.testing import planted_fork_errors
 
 NONE = np.zeros(0, np.int64)
+Z = np.zeros((0, 0))  # no relative-position columns
 
 
 def cols(*c):
@@ -60,23 +61,23 @@ def test_behaviour_divergence_direction_damping_and_commands():
     lo = hi = np.arange(t)
     act_s = np.tile([1.0, 0.0, -1.0], (t, 1))
     act_f = act_s.copy()
-    e = behaviour_divergence(act_f, act_s, lo, hi, cols(0, 1), cols(2), 0.2, 0, 0, 0.0)
+    e = behaviour_divergence(act_f, act_s, lo, hi, cols(0, 1), cols(2), 0.2, 0, 0, 0.0, Z, Z, 1.0)
     assert np.all(e == 0.0)
     act_f[5:, :2] = [-1.0, 0.0]  # opposite direction: |u_f - u_s| / 2 = 1, damped by 1 / 1.2
     act_f[2, 2] = 1.0  # the command flips for one frame
-    e = behaviour_divergence(act_f, act_s, lo, hi, cols(0, 1), cols(2), 0.2, 0, 0, 0.0)
+    e = behaviour_divergence(act_f, act_s, lo, hi, cols(0, 1), cols(2), 0.2, 0, 0, 0.0, Z, Z, 1.0)
     assert np.allclose(e[5:], 1.0 / 1.2) and e[2] == 1.0 and np.all(e[[0, 1, 3, 4]] == 0.0)
     # a command flip two frames ahead of the success's own flip is forgiven by a tolerance of 2
     act_s2 = act_s.copy()
     act_s2[4:, 2] = 1.0
     act_f2 = act_s.copy()
     act_f2[2:, 2] = 1.0
-    strict = behaviour_divergence(act_f2, act_s2, lo, hi, NONE, cols(2), 0.2, 0, 0, 0.0)
-    loose = behaviour_divergence(act_f2, act_s2, lo, hi, NONE, cols(2), 0.2, 0, 2, 0.0)
+    strict = behaviour_divergence(act_f2, act_s2, lo, hi, NONE, cols(2), 0.2, 0, 0, 0.0, Z, Z, 1.0)
+    loose = behaviour_divergence(act_f2, act_s2, lo, hi, NONE, cols(2), 0.2, 0, 2, 0.0, Z, Z, 1.0)
     assert strict[2] == strict[3] == 1.0 and np.all(loose == 0.0)
     # near-zero actions do not count as disagreement
     tiny_f, tiny_s = np.tile([1e-4, 0.0], (t, 1)), np.tile([-1e-4, 0.0], (t, 1))
-    assert behaviour_divergence(tiny_f, tiny_s, lo, hi, cols(0, 1), NONE, 0.2, 0, 0, 0.0).max() < 1e-3
+    assert behaviour_divergence(tiny_f, tiny_s, lo, hi, cols(0, 1), NONE, 0.2, 0, 0, 0.0, Z, Z, 1.0).max() < 1e-3
 
 
 def test_the_action_size_term():
@@ -84,11 +85,26 @@ def test_the_action_size_term():
     act_f = np.array([[1.0, 0.0], [1.0, 0.0]])
     act_s = np.array([[0.5, 0.0], [0.5, 0.0]])
     lo = hi = np.arange(2)
-    assert behaviour_divergence(act_f, act_s, lo, hi, cols(0, 1), NONE, 0.2, 0, 0, 0.0).max() == 0.0
-    np.testing.assert_allclose(behaviour_divergence(act_f, act_s, lo, hi, cols(0, 1), NONE, 0.2, 0, 0, 2.5), 0.2)
+    assert behaviour_divergence(act_f, act_s, lo, hi, cols(0, 1), NONE, 0.2, 0, 0, 0.0, Z, Z, 1.0).max() == 0.0
+    np.testing.assert_allclose(behaviour_divergence(act_f, act_s, lo, hi, cols(0, 1), NONE, 0.2, 0, 0, 2.5, Z, Z, 1.0), 0.2)
     # the term takes the closest success action in the window, like the direction term
     act_s[1] = [1.0, 0.0]
-    np.testing.assert_allclose(behaviour_divergence(act_f, act_s, lo, hi, cols(0, 1), NONE, 0.2, 1, 0, 2.5), 0.0)
+    np.testing.assert_allclose(behaviour_divergence(act_f, act_s, lo, hi, cols(0, 1), NONE, 0.2, 1, 0, 2.5, Z, Z, 1.0), 0.0)
+
+
+def test_the_relative_position_term():
+    # identical actions; the failure's object sits 6 cm off in x from frame 2 on: e = 0.06 / 0.3 there
+    act = np.tile([1.0, 0.0], (4, 1))
+    lo = hi = np.arange(4)
+    rel_s = np.zeros((4, 3))
+    rel_f = rel_s.copy()
+    rel_f[2:, 0] = 0.06
+    e = behaviour_divergence(act, act, lo, hi, cols(0, 1), NONE, 0.2, 0, 0, 0.0, rel_f, rel_s, 0.3)
+    np.testing.assert_allclose(e, [0.0, 0.0, 0.2, 0.2])
+    # ... the closest success frame in the window counts
+    rel_s[3, 0] = 0.06
+    e = behaviour_divergence(act, act, lo, hi, cols(0, 1), NONE, 0.2, 1, 0, 0.0, rel_f, rel_s, 0.3)
+    np.testing.assert_allclose(e, [0.0, 0.0, 0.0, 0.0])
 
 
 def test_action_onset_on_a_hand_built_pair():
@@ -107,7 +123,7 @@ def test_action_onset_on_a_hand_built_pair():
 def test_action_onset_finds_planted_forks(preset):
     config = get_preset(preset)
     if preset == "action_cusum_can":  # the planted pairs are 6-D with 3-D actions, not the Can layout
-        config = config.replace(obs_dims=None, action_dims=None, discrete_action_dims=())
+        config = config.replace(obs_dims=None, action_dims=None, discrete_action_dims=(), relative_dims=(0, 1))
     errors = planted_fork_errors(config)
     assert np.median(errors) <= 1 and np.mean(errors <= 4) >= 0.9, errors
 
@@ -116,11 +132,15 @@ def test_batch_equals_one_by_one_and_action_columns_are_checked():
     rng = np.random.default_rng(5)
     pairs = [planted_pair(rng, 80 + 10 * k, 40, 90, adim=4)[:4] for k in range(4)]
     config = get_preset("action_onset", action_dims=(0, 1, 2), discrete_action_dims=(3,))
-    batch = mine_pairs(pairs, config)
-    for k, p in enumerate(pairs):
-        one = mine_pair(*p, config)
-        assert (one.tau_s, one.tau_f, one.fallback) == (batch.tau_s[k], batch.tau_f[k], batch.fallback[k])
-        assert np.array_equal(one.score, batch[k].score)
+    cusum = config.replace(action_raw_scale=2.5, relative_dims=(4, 5), onset_detector="cusum", obs_dims=(0, 1, 2))
+    for c in (config, cusum):
+        batch = mine_pairs(pairs, c)
+        for k, p in enumerate(pairs):
+            one = mine_pair(*p, c)
+            assert (one.tau_s, one.tau_f, one.fallback) == (batch.tau_s[k], batch.tau_f[k], batch.fallback[k])
+            assert np.array_equal(one.score, batch[k].score)
+    with pytest.raises(ForkError, match="relative_dims"):
+        mine_pairs(pairs, cusum.replace(relative_dims=(6,)))
     with pytest.raises(ForkError, match="action_dims"):
         mine_pairs(pairs, config.replace(action_dims=(0, 9)))
     with pytest.raises(ForkError, match="both"):
@@ -135,9 +155,12 @@ def test_action_knobs_leave_the_paper_hash_alone_and_presets_are_documented():
     can = PRESETS["action_onset_can"].config
     assert can.action_dims == (0, 1, 2) and can.discrete_action_dims == (6,)
     cusum = PRESETS["action_cusum_can"].config
-    assert cusum.replace(action_raw_scale=0.0, onset_detector="run") == can and cusum.hash() != can.hash()
+    plain = cusum.replace(action_raw_scale=0.0, relative_dims=(), onset_detector="run", cusum_reference=0.12,
+                          cusum_height=1.6)
+    assert plain == can and plain.hash() == can.hash() and cusum.hash() != can.hash()
     assert PRESETS["action_cusum_can"].doc
     with pytest.raises(ForkError, match="onset_detector"):
         MinerConfig(onset_detector="page")
     with pytest.raises(ForkError, match="cusum_height"):
         MinerConfig(cusum_height=0.0)
+    assert cusum.relative_dims == (9, 10, 11)

@@ -32,9 +32,11 @@ from lerobot_fork.core.align import dtw_ranges, zscore_pair
 
 
 @numba.njit(cache=True)
-def behaviour_divergence(act_f, act_s, lo, hi, dir_cols, disc_cols, eps, tol, tol_disc, raw_scale):
+def behaviour_divergence(act_f, act_s, lo, hi, dir_cols, disc_cols, eps, tol, tol_disc, raw_scale, rel_f, rel_s,
+                         rel_scale):
     """-> e [Tf] (see module doc). dir_cols / disc_cols: int64 column indices (either may be empty);
-    raw_scale 0 leaves the magnitude term out."""
+    raw_scale 0 leaves the action-size term out; rel_f [Tf, R] / rel_s [Ts, R]: the observation columns of the
+    relative-position term (R = 0: no such term), in their own units, divided by rel_scale."""
     tf, ts = act_f.shape[0], act_s.shape[0]
     nf = np.zeros(tf)
     ns = np.zeros(ts)
@@ -56,6 +58,14 @@ def behaviour_divergence(act_f, act_s, lo, hi, dir_cols, disc_cols, eps, tol, to
     for i in range(tf):
         best_dir = 0.0
         best_raw = np.inf
+        best_rel = 0.0
+        if rel_f.shape[1] > 0:
+            best_rel = np.inf
+            for j in range(max(lo[i] - tol, 0), min(hi[i] + tol, ts - 1) + 1):
+                r = 0.0
+                for c in range(rel_f.shape[1]):
+                    r += (rel_f[i, c] - rel_s[j, c]) ** 2
+                best_rel = min(best_rel, math.sqrt(r))
         if dir_cols.shape[0] > 0:
             best_dir = np.inf
             for j in range(max(lo[i] - tol, 0), min(hi[i] + tol, ts - 1) + 1):
@@ -86,6 +96,8 @@ def behaviour_divergence(act_f, act_s, lo, hi, dir_cols, disc_cols, eps, tol, to
         e[i] = max(best_dir, best_disc)
         if raw_scale > 0.0 and dir_cols.shape[0] > 0:
             e[i] = max(e[i], best_raw / raw_scale)
+        if rel_f.shape[1] > 0:
+            e[i] = max(e[i], best_rel / rel_scale)
     return e
 
 
@@ -134,7 +146,7 @@ def cusum_onset(e, reference, height):
 
 @numba.njit(cache=True)
 def mine_action_onset(os_, as_, of_, af_, use_dtw, dir_cols, disc_cols, eps, tol, tol_disc, threshold, run,
-                      floor, raw_scale, use_cusum, reference, height):
+                      floor, raw_scale, rel_s, rel_f, rel_scale, use_cusum, reference, height):
     """One pair -> (jmap [Ts], d_o [Ts], e_success [Ts], candidates [Ts], tau_s, tau_f, fallback).
     use_dtw False: failure frame i is matched to success frame round(i (Ts-1)/(Tf-1)) alone."""
     xs, xf = zscore_pair(os_, of_)
@@ -146,7 +158,8 @@ def mine_action_onset(os_, as_, of_, af_, use_dtw, dir_cols, disc_cols, eps, tol
         for i in range(tf):
             lo[i] = int(np.rint(i * (ts - 1) / (tf - 1))) if tf > 1 else 0
         hi = lo.copy()
-    e = behaviour_divergence(af_, as_, lo, hi, dir_cols, disc_cols, eps, tol, tol_disc, raw_scale)
+    e = behaviour_divergence(af_, as_, lo, hi, dir_cols, disc_cols, eps, tol, tol_disc, raw_scale, rel_f, rel_s,
+                             rel_scale)
     if use_cusum:
         tau_f, fallback = cusum_onset(e, reference, height)
     else:

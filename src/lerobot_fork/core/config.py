@@ -44,6 +44,8 @@ class MinerConfig:
     discrete_tolerance: int = 3  # ... and for the commands
     onset_floor: float = 0.1  # walk the onset back while the divergence stays above this
     action_raw_scale: float = 0.0  # > 0: also |a_f - a_s| over action_dims / this (magnitude, not only direction)
+    relative_dims: tuple[int, ...] = ()  # observation columns (e.g. object relative to the gripper) also compared
+    relative_scale: float = 0.3  # ... as |o_f - o_s| in their own units / this, at the aligned success frames
     onset_detector: str = "run"  # run: onset_threshold for onset_run frames | cusum: cusum_reference/height
     cusum_reference: float = 0.12  # divergence that a CUSUM forgives per frame
     cusum_height: float = 1.6  # accumulated divergence above the reference that counts as a fork
@@ -65,7 +67,8 @@ class MinerConfig:
             raise ForkError(f"dtw_radius must be >= 0, got {self.dtw_radius}")
         if not (self.use_action or self.use_state or self.use_future):
             raise ForkError("at least one score term (use_action, use_state, use_future) must be on")
-        for name, may_be_empty in (("obs_dims", False), ("action_dims", True), ("discrete_action_dims", True)):
+        for name, may_be_empty in (("obs_dims", False), ("action_dims", True), ("discrete_action_dims", True),
+                                   ("relative_dims", True)):
             dims = getattr(self, name)
             if dims is None:
                 continue
@@ -82,9 +85,11 @@ class MinerConfig:
                             f"{self.action_eps}, {self.action_tolerance}, {self.discrete_tolerance}")
         if self.onset_detector not in ONSET_DETECTORS:
             raise ForkError(f"onset_detector must be one of {ONSET_DETECTORS}, got {self.onset_detector!r}")
-        if self.action_raw_scale < 0 or self.cusum_reference < 0 or not self.cusum_height > 0:
-            raise ForkError(f"action_raw_scale >= 0, cusum_reference >= 0 and cusum_height > 0 required, got "
-                            f"{self.action_raw_scale}, {self.cusum_reference}, {self.cusum_height}")
+        if self.action_raw_scale < 0 or self.cusum_reference < 0 or not self.cusum_height > 0 or \
+                not self.relative_scale > 0:
+            raise ForkError(f"action_raw_scale >= 0, cusum_reference >= 0, cusum_height > 0 and relative_scale > 0 "
+                            f"required, got {self.action_raw_scale}, {self.cusum_reference}, {self.cusum_height}, "
+                            f"{self.relative_scale}")
         if not self.onset_threshold > 0 or self.onset_run < 1:
             raise ForkError(f"onset_threshold > 0 and onset_run >= 1 required, got {self.onset_threshold}, "
                             f"{self.onset_run}")
@@ -114,7 +119,7 @@ class MinerConfig:
 _LATER_KNOBS = {"obs_dims": None, "onset_threshold": 1.5, "onset_run": 3, "action_dims": None,
                 "discrete_action_dims": (), "action_eps": 0.2, "action_tolerance": 1, "discrete_tolerance": 3,
                 "onset_floor": 0.1, "action_raw_scale": 0.0, "onset_detector": "run", "cusum_reference": 0.12,
-                "cusum_height": 1.6}
+                "cusum_height": 1.6, "relative_dims": (), "relative_scale": 0.3}
 
 
 @dataclass(frozen=True)
@@ -220,18 +225,21 @@ PRESETS.update({
     ),
 })
 
-# Action CUSUM (docs/fork_accuracy.md): the action-onset divergence plus the size of the action difference
-# (L2 over the translation columns / 2.5, so a change of speed or a re-aim at full speed counts too), with a
-# one-sided CUSUM instead of the threshold run: a fork is where the first excursion that accumulates 1.6
-# above 0.12 per frame begins. 2.5, 0.12 and 1.6 (the middle of the plateau 1.3-2.0) were chosen on the even
-# pair ids of the 100-pair mixed-mode file and of the 100-pair toss file (odd ids held out).
+# Action CUSUM (docs/fork_accuracy.md): the action-onset divergence plus two terms that see a fork the direction
+# misses - the size of the action difference (L2 over the translation columns / 2.5: a change of speed, or a
+# re-aim while moving at full speed) and the can's position relative to the gripper (L2 in metres / 0.3: a
+# grasp lined up beside the can) - with a one-sided CUSUM instead of the threshold run: the fork is where the
+# first excursion that accumulates 1.3 above 0.15 per frame begins. 2.5, 0.3, 0.15 and 1.3 (inside a plateau)
+# were chosen on the 100-pair mixed-mode and the 100-pair toss files; a third file (seed 2) is the test.
+CAN_LOWDIM_CAN_TO_EEF_DIMS = (9, 10, 11)
 PRESETS.update({
     "action_cusum_can": Preset(
-        PRESETS["action_onset_can"].config.replace(action_raw_scale=2.5, onset_detector="cusum",
-                                                   cusum_reference=0.12, cusum_height=1.6),
-        "action_onset_can with the action-size term (L2 translation difference / 2.5) and a CUSUM detector "
-        "(reference 0.12, height 1.6): fork = start of the first sustained disagreement. Needs the Can state "
-        "and OSC action layout. Not in the paper.",
+        PRESETS["action_onset_can"].config.replace(action_raw_scale=2.5, relative_dims=CAN_LOWDIM_CAN_TO_EEF_DIMS,
+                                                   relative_scale=0.3, onset_detector="cusum",
+                                                   cusum_reference=0.15, cusum_height=1.3),
+        "action_onset_can plus the action-size term (L2 translation difference / 2.5) and the can-to-gripper "
+        "position term (L2 metres / 0.3), with a CUSUM detector (reference 0.15, height 1.3): fork = start of "
+        "the first sustained disagreement. Needs the Can state and OSC action layout. Not in the paper.",
     ),
 })
 

@@ -120,13 +120,13 @@ def _mine_batch(obs_s, act_s, obs_f, act_f, off_s, off_f, use_dtw, radius, slope
 
 @numba.njit(cache=True)
 def _mine_batch_action(obs_s, act_s, obs_f, act_f, off_s, off_f, use_dtw, dir_cols, disc_cols, eps, tol,
-                       tol_disc, threshold, run, floor, raw_scale, use_cusum, reference, height, jmaps, d_o, d_a,
-                       d_p, raw, sm, mask, n_out, idx_out, tau_f_out, fb_out):
+                       tol_disc, threshold, run, floor, raw_scale, rel_s, rel_f, rel_scale, use_cusum, reference,
+                       height, jmaps, d_o, d_a, d_p, raw, sm, mask, n_out, idx_out, tau_f_out, fb_out):
     for k in range(off_s.shape[0] - 1):
         a, b, c, d = off_s[k], off_s[k + 1], off_f[k], off_f[k + 1]
         jm, x0, e, cand, tau_s, tau_f, fb = mine_action_onset(
             obs_s[a:b], act_s[a:b], obs_f[c:d], act_f[c:d], use_dtw, dir_cols, disc_cols, eps, tol, tol_disc,
-            threshold, run, floor, raw_scale, use_cusum, reference, height)
+            threshold, run, floor, raw_scale, rel_s[a:b], rel_f[c:d], rel_scale, use_cusum, reference, height)
         jmaps[a:b] = jm
         d_o[a:b] = x0
         d_a[a:b] = e
@@ -148,6 +148,16 @@ def _action_columns(config, adim):
         raise ForkError(f"action_dims / discrete_action_dims name columns {bad} beyond the {adim} action columns",
                         key="action_dims")
     return np.asarray(dirs, np.int64), np.asarray(disc, np.int64)
+
+
+def _relative_columns(config, obs_s, obs_f):
+    """The observation columns of the relative-position term (config.relative_dims, of the full observation),
+    contiguous; zero columns when there is none."""
+    cols = np.asarray(config.relative_dims, np.int64)
+    if len(cols) and cols.max() >= obs_s.shape[1]:
+        raise ForkError(f"relative_dims {config.relative_dims} name columns beyond the {obs_s.shape[1]} observation "
+                        "columns", key="relative_dims")
+    return np.ascontiguousarray(obs_s[:, cols]), np.ascontiguousarray(obs_f[:, cols])
 
 
 def _q(value):
@@ -255,6 +265,7 @@ def mine_packed(obs_s, act_s, obs_f, act_f, len_s, len_f, config: MinerConfig = 
     pair_ids = list(range(len(ts))) if pair_ids is None else list(pair_ids)
     flat_in = [np.ascontiguousarray(x, np.float64) for x in (obs_s, act_s, obs_f, act_f)]
     flat_in = [x[:, None] if x.ndim == 1 else x for x in flat_in]
+    rel_s, rel_f = _relative_columns(config, flat_in[0], flat_in[2])
     if config.obs_dims is not None:
         dim = flat_in[0].shape[1]
         if max(config.obs_dims) >= dim:
@@ -292,7 +303,8 @@ def mine_packed(obs_s, act_s, obs_f, act_f, len_s, len_f, config: MinerConfig = 
         _mine_batch_action(*flat_in, off_s, off_f, config.align == "dtw", dirs, disc, float(config.action_eps),
                            int(config.action_tolerance), int(config.discrete_tolerance),
                            float(config.onset_threshold), int(config.onset_run), float(config.onset_floor),
-                           float(config.action_raw_scale), config.onset_detector == "cusum",
+                           float(config.action_raw_scale), rel_s, rel_f, float(config.relative_scale),
+                           config.onset_detector == "cusum",
                            float(config.cusum_reference), float(config.cusum_height),
                            jmaps, *sig, mask, n_valid, idx, tau_f, fallback)
     else:
