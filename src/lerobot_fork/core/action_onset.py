@@ -4,17 +4,23 @@ never took at the aligned state, and that keeps disagreeing.
 1. Align each failure frame i to a range [lo(i), hi(i)] of success frames by unconstrained DTW over the
    pair's z-scored observations (align.dtw_ranges; `dtw_radius` and `dtw_step` are not used), or with time
    alignment to the one frame round(i (Ts-1)/(Tf-1)).
-2. Behaviour divergence e(i) in [0, 1], the larger of
+2. Behaviour divergence e(i) >= 0, the largest of
    - direction: min over success frames j in [lo - tol, hi + tol] of |u_f(i) - u_s(j)| / 2, with u = a / |a|
      over the `action_dims` columns, damped by m / (m + eps) where m = min(|a_f(i)|, |a_s(j)|), so that
      near-zero actions (hovering, settling) do not count as disagreement;
    - command: min over j in [lo - tol_d, hi + tol_d] of max over `discrete_dims` of
      |a_f(i) - a_s(j)| / (range of that column over both attempts) (a gripper that opens when the success
      kept it closed; the wider tolerance absorbs an open/close a frame or two apart).
+   - size (`action_raw_scale` > 0): min over the same frames of |a_f(i) - a_s(j)| over `action_dims`, divided
+     by the scale (a change of speed, or a re-aim while the command is clipped, keeps the direction);
+   - relative position (`relative_dims` not empty): min over the same frames of |o_f(i) - o_s(j)| over those
+     observation columns in their own units (e.g. the object relative to the gripper), / `relative_scale`.
    Taking the minimum over a few success frames forgives timing differences; a divergence that persists is
    a different behaviour.
-3. Fork = the first i from which e stays above `threshold` for `run` frames, walked back while e stays above
-   `floor` (the divergence usually ramps up over a frame or two). No such run: argmax of e, as a fallback.
+3. Fork (`onset_detector` "run") = the first i from which e stays above `threshold` for `run` frames, walked
+   back while e stays above `floor` (the divergence usually ramps up over a frame or two); ("cusum") = the
+   first frame of the first CUSUM excursion of e above `cusum_reference` that accumulates `cusum_height`.
+   No detection: argmax of e, as a fallback.
 
 The miner reports these on the success axis like every other rule: for success frame j, jmap[j] = the first
 failure frame matched to it, d_o[j] = the aligned z-scored state distance, d_a[j] = score[j] = e(jmap[j]),
