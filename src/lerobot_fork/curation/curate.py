@@ -218,4 +218,3 @@ def _summary(table, ep_pairs, skipped, miner, config, repo_id, root) -> dict:
                              "mean_abs": float(np.mean(np.abs(err))), "within_4": float(np.mean(np.abs(err) <= 4)),
                              "within_8": float(np.mean(np.abs(err) <= 8)), "max_abs": int(np.abs(err).max())}
     return json.loads(json.dumps(out))
-

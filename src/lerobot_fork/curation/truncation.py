@@ -11,8 +11,7 @@ import pandas as pd
 
 COLUMNS = ["episode_index", "pair_id", "role", "split", "length", "tau_s", "tau_f", "fork_time", "keep_len",
            "multiplicity", "score_max", "score_median", "fallback", "true_fork", "command_fork", "failure_mode",
-           "init_distance",
-           "rule", "config_hash"]
+           "init_distance", "rule", "config_hash"]
 TABLE_NAME = "lerobot_fork_truncation"
 
 
