@@ -9,6 +9,8 @@ and a CoP-prefix-only sweep on the same splits with another fork preset:
 A sweep given as DIR=NAME has its single method renamed NAME. Runs are matched by split seed and train-pair
 count, so only sweeps with the same data, splits and training settings should be merged (checked: the
 source dataset hash and the sweep settings other than methods, fork preset and alignment must agree).
+--moved-data accepts a different dataset folder (`root`) when the source hashes agree: a dataset that was
+moved or renamed between the sweeps.
 """
 
 from __future__ import annotations
@@ -51,13 +53,16 @@ def main(argv=None):
     ap.add_argument("--out", required=True)
     ap.add_argument("--compare", nargs="+", default=None,
                     help="comparisons METHOD:BASELINE (default: the first renamed method against every other)")
+    ap.add_argument("--moved-data", action="store_true",
+                    help="accept a different dataset folder (root) when the source dataset hashes agree")
     args = ap.parse_args(argv)
     loaded = [load(s) for s in args.sweeps]
     ref = loaded[0][1]
     for _, info in loaded[1:]:
-        if info["config"] != ref["config"] or info["hashes"] != ref["hashes"]:
-            diff = {k for k in set(ref["config"]) | set(info["config"])
-                    if ref["config"].get(k) != info["config"].get(k)}
+        diff = {k for k in set(ref["config"]) | set(info["config"]) if ref["config"].get(k) != info["config"].get(k)}
+        if args.moved_data:
+            diff.discard("root")
+        if diff or info["hashes"] != ref["hashes"]:
             raise ForkError(f"{info['folder']} does not match {ref['folder']} (settings {sorted(diff)} or the "
                             "source dataset differ): its runs are not paired with the others", file=info["folder"])
     runs = pd.concat([r for r, _ in loaded], ignore_index=True)

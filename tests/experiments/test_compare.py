@@ -22,7 +22,8 @@ def _compare():
 
 
 def fake_sweep(folder: Path, results: dict, sha="abc", **changes):
-    cfg = SweepConfig(repo_id="local/x", root="data", out=str(folder), methods=tuple(results), **changes)
+    cfg = SweepConfig(**{"repo_id": "local/x", "root": "data", "out": str(folder), "methods": tuple(results),
+                         **changes})
     (folder / "runs").mkdir(parents=True)
     (folder / "sweep_config.json").write_text(json.dumps(dataclasses.asdict(cfg)))
     for method, successes in results.items():
@@ -52,3 +53,16 @@ def test_merge_refuses_sweeps_that_are_not_paired(tmp_path):
     fake_sweep(tmp_path / "data2", {"CoP-prefix": [0.9, 0.9]}, sha="other")
     with pytest.raises(ForkError, match="source dataset"):
         _compare().main([str(tmp_path / "main"), f"{tmp_path / 'data2'}=X", "--out", str(tmp_path / "c2")])
+
+
+def test_a_moved_dataset_is_merged_only_when_asked_and_only_with_the_same_source(tmp_path):
+    fake_sweep(tmp_path / "main", {"BC-all": [0.4, 0.5]})
+    fake_sweep(tmp_path / "moved", {"CoP-prefix": [0.9, 0.9]}, root="data_v1")
+    args = [str(tmp_path / "main"), f"{tmp_path / 'moved'}=X", "--out", str(tmp_path / "c")]
+    with pytest.raises(ForkError, match="root"):
+        _compare().main(args)
+    assert _compare().main(args + ["--moved-data"]) == 0
+    fake_sweep(tmp_path / "moved2", {"CoP-prefix": [0.9, 0.9]}, root="data_v1", sha="other")
+    with pytest.raises(ForkError, match="source dataset"):
+        _compare().main([str(tmp_path / "main"), f"{tmp_path / 'moved2'}=X", "--out", str(tmp_path / "c2"),
+                         "--moved-data"])
