@@ -44,6 +44,7 @@ def behaviour_divergence(act_f, act_s, lo, hi, dir_cols, disc_cols, eps, tol, to
     raw_scale 0 leaves the action-size term out; rel_f [Tf, R] / rel_s [Ts, R]: the observation columns of the
     relative-position term (R = 0: no such term), in their own units, divided by rel_scale."""
     tf, ts = act_f.shape[0], act_s.shape[0]
+    rel_cols = np.arange(rel_f.shape[1])
     nf = np.zeros(tf)
     ns = np.zeros(ts)
     for i in range(tf):
@@ -62,24 +63,11 @@ def behaviour_divergence(act_f, act_s, lo, hi, dir_cols, disc_cols, eps, tol, to
         span[q] = mx - mn
     e = np.zeros(tf)
     for i in range(tf):
+        j0, j1 = max(lo[i] - tol, 0), min(hi[i] + tol, ts - 1)
         best_dir = 0.0
-        best_raw = np.inf
-        best_rel = 0.0
-        if rel_f.shape[1] > 0:
-            best_rel = np.inf
-            for j in range(max(lo[i] - tol, 0), min(hi[i] + tol, ts - 1) + 1):
-                r = 0.0
-                for c in range(rel_f.shape[1]):
-                    r += (rel_f[i, c] - rel_s[j, c]) ** 2
-                best_rel = min(best_rel, math.sqrt(r))
         if dir_cols.shape[0] > 0:
             best_dir = np.inf
-            for j in range(max(lo[i] - tol, 0), min(hi[i] + tol, ts - 1) + 1):
-                if raw_scale > 0.0:
-                    r = 0.0
-                    for c in dir_cols:
-                        r += (act_f[i, c] - act_s[j, c]) ** 2
-                    best_raw = min(best_raw, math.sqrt(r))
+            for j in range(j0, j1 + 1):
                 m = min(nf[i], ns[j])
                 if m <= 0.0:
                     d = 0.0
@@ -101,10 +89,22 @@ def behaviour_divergence(act_f, act_s, lo, hi, dir_cols, disc_cols, eps, tol, to
                 best_disc = min(best_disc, d)
         e[i] = max(best_dir, best_disc)
         if raw_scale > 0.0 and dir_cols.shape[0] > 0:
-            e[i] = max(e[i], best_raw / raw_scale)
-        if rel_f.shape[1] > 0:
-            e[i] = max(e[i], best_rel / rel_scale)
+            e[i] = max(e[i], _window_min_l2(act_f, act_s, i, j0, j1, dir_cols) / raw_scale)
+        if rel_cols.shape[0] > 0:
+            e[i] = max(e[i], _window_min_l2(rel_f, rel_s, i, j0, j1, rel_cols) / rel_scale)
     return e
+
+
+@numba.njit(cache=True)
+def _window_min_l2(x, y, i, j0, j1, cols):
+    """min over j in [j0, j1] of |x[i, cols] - y[j, cols]| (L2)."""
+    best = np.inf
+    for j in range(j0, j1 + 1):
+        r = 0.0
+        for c in cols:
+            r += (x[i, c] - y[j, c]) ** 2
+        best = min(best, math.sqrt(r))
+    return best
 
 
 @numba.njit(cache=True)
