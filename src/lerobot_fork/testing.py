@@ -76,3 +76,107 @@ def planted_fork_errors(config, seeds=range(40)) -> np.ndarray:
                                                         int(ts * rng.uniform(0.8, 1.25)), noise=0.005, jump=3.0)
         errors.append(mine_pair(obs_s, act_s, obs_f, act_f, config).tau_f - fork)
     return np.abs(errors)
+
+
+PLAIN_FPS = 10
+
+
+def write_plain_lerobot_dataset(root: Path, repo_id: str = "local/plain", pairs: int = 4, *, seed: int = 0,
+                                labels: str | None = "next.success", video: bool = False,
+                                image_shape=(24, 32, 3), lengths=(40, 60), init_noise: float = 0.0,
+                                state_names=None) -> dict:
+    """A LeRobotDataset written with lerobot's own API (`LeRobotDataset.create` / `add_frame` / `save_episode` /
+    `finalize`), as `lerobot-record` and `lerobot-eval` write them: per pair a success and then a failure from one
+    initial state, the failure following the success's commands until a planted fork and then turning away.
+
+    Features: observation.state [3] (gripper x, y, opening), observation.environment_state [2] (object x, y),
+    action [3] (dx, dy, gripper command -1/+1), and per `labels`: "next.success" (bool, True on a success's last
+    frame), "next.reward" (float32, 1 on a success's last frame), or None (no label feature). video=True adds an
+    mp4 camera `observation.images.top` that draws the gripper and the object. init_noise > 0 perturbs each
+    failure's initial state (logs without exact resets). Returns {"forks": {failure episode: planted fork},
+    "success": {episode: bool}, "pair_id": {episode: pair}}.
+    """
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    rng = np.random.default_rng(seed)
+    features = {
+        "observation.state": {"dtype": "float32", "shape": (3,), "names": state_names or ["x", "y", "opening"]},
+        "observation.environment_state": {"dtype": "float32", "shape": (2,), "names": ["object_x", "object_y"]},
+        "action": {"dtype": "float32", "shape": (3,), "names": ["dx", "dy", "gripper"]},
+    }
+    if labels == "next.success":
+        features["next.success"] = {"dtype": "bool", "shape": (1,), "names": None}
+    elif labels == "next.reward":
+        features["next.reward"] = {"dtype": "float32", "shape": (1,), "names": None}
+    elif labels is not None:
+        raise ValueError(f"labels must be 'next.success', 'next.reward' or None, got {labels!r}")
+    if video:
+        features["observation.images.top"] = {"dtype": "video", "shape": tuple(image_shape),
+                                              "names": ["height", "width", "channels"]}
+    from lerobot_fork.datasets.source import video_backend
+
+    dataset = LeRobotDataset.create(repo_id, fps=PLAIN_FPS, features=features, root=root, use_videos=video,
+                                    video_backend=video_backend())
+    out = {"forks": {}, "success": {}, "pair_id": {}}
+    episode = 0
+    try:
+        for pair in range(pairs):
+            obj = rng.uniform(-1, 1, size=2)
+            start = np.array([*rng.uniform(-1, 1, size=2), 0.0])
+            ts = int(rng.integers(*lengths))
+            fork = int(rng.uniform(0.35, 0.6) * ts)
+            tf = int(rng.integers(fork + 15, ts + 5))
+            turn = rng.uniform(2.0, 4.0) * rng.choice([-1, 1])
+            for success in (True, False):
+                s0 = start + (0 if success else init_noise * rng.normal(size=3))
+                states, actions = _point_attempt(s0, obj, ts if success else tf, None if success else (fork, turn), rng)
+                for t in range(len(actions)):
+                    frame = {"observation.state": states[t].astype(np.float32),
+                             "observation.environment_state": obj.astype(np.float32),
+                             "action": actions[t].astype(np.float32), "task": "reach the object"}
+                    last = t == len(actions) - 1
+                    if labels == "next.success":
+                        frame["next.success"] = np.array([success and last])
+                    elif labels == "next.reward":
+                        frame["next.reward"] = np.array([1.0 if success and last else 0.0], np.float32)
+                    if video:
+                        frame["observation.images.top"] = _draw(states[t], obj, image_shape)
+                    dataset.add_frame(frame)
+                dataset.save_episode()
+                out["success"][episode], out["pair_id"][episode] = success, pair
+                if not success:
+                    out["forks"][episode] = fork
+                episode += 1
+    finally:
+        dataset.finalize()
+    return out
+
+
+def _point_attempt(s0, obj, length, fork, rng):
+    """States [T, 3] and actions [T, 3] of a point gripper moving toward `obj` (closing when near); after
+    `fork` = (step, turn) it heads off at an angle `turn` (radians) instead."""
+    state, states, actions = np.array(s0, np.float64), [], []
+    for t in range(length):
+        to_obj = obj - state[:2]
+        heading = np.arctan2(to_obj[1], to_obj[0])
+        if fork is not None and t >= fork[0]:
+            heading += fork[1]
+        speed = min(0.08, 0.5 * float(np.linalg.norm(to_obj)) + 0.02)
+        grip = 1.0 if np.linalg.norm(to_obj) < 0.15 and fork is None else -1.0
+        act = np.array([speed * np.cos(heading), speed * np.sin(heading), grip]) + [*rng.normal(0, 0.002, 2), 0]
+        states.append(state.copy())
+        actions.append(act)
+        state = state + [act[0], act[1], 0.0]
+        state[2] = min(1.0, max(0.0, state[2] + 0.2 * grip))
+    return np.array(states), np.array(actions)
+
+
+def _draw(state, obj, shape):
+    """uint8 [H, W, 3]: a red block at the gripper, a green one at the object, brightness = opening."""
+    h, w, _ = shape
+    img = np.full(shape, 30, np.uint8)
+    for (x, y), channel in ((state[:2], 0), (obj, 1)):
+        r, c = int((1 - (y + 1.5) / 3) * (h - 4)), int((x + 1.5) / 3 * (w - 4))
+        r, c = min(max(r, 0), h - 4), min(max(c, 0), w - 4)
+        img[r:r + 4, c:c + 4, channel] = 120 + int(135 * state[2]) if channel == 0 else 220
+    return img

@@ -68,3 +68,56 @@ def build_pair_manifest(success_init, failure_init, success_ids=None, failure_id
     unpaired += [(success_ids[r], "success", "no failure left to pair with") for r in range(len(s)) if r not in used_s]
     unpaired += [(failure_ids[c], "failure", "no success left to pair with") for c in range(len(f)) if c not in used_f]
     return PairManifest(tuple(pairs), tuple(unpaired), float(max_distance))
+
+
+AUTO_DISTANCE_FRACTION = 0.5  # a partner lies within half the typical spacing of distinct initial states
+
+
+def auto_pair_distance(success_init) -> float:
+    """A pairing threshold from the data: half the median distance from each success's initial state [Ns, S] to
+    the nearest other success's. Two attempts from one initial state lie closer together than that; a failure
+    within it of a success is nearer to it than to any typical neighbour. inf with fewer than two successes; 0
+    when all successes share one initial state (the initial states cannot tell pairs apart).
+
+    >>> auto_pair_distance(np.array([[0.0], [1.0], [3.0]]))
+    0.5
+    """
+    s = np.atleast_2d(np.asarray(success_init, np.float64))
+    if len(s) < 2:
+        return float("inf")
+    dist = np.linalg.norm(s[:, None, :] - s[None, :, :], axis=-1)  # [Ns, Ns]
+    np.fill_diagonal(dist, np.inf)
+    return float(AUTO_DISTANCE_FRACTION * np.median(dist.min(axis=1)))
+
+
+def build_nearest_manifest(success_init, failure_init, success_ids=None, failure_ids=None,
+                           max_distance: float = float("inf")) -> PairManifest:
+    """Each failure [Nf, S] paired with the success [Ns, S] nearest to its initial state (a success may serve
+    several failures; paper Sec. VII-a, logs without exact resets). Failures farther than `max_distance` and
+    successes no failure chose are listed as unpaired with the reason. Pair ids follow the failure order.
+
+    >>> m = build_nearest_manifest(np.array([[0.0], [5.0]]), np.array([[0.2], [0.1], [9.0]]), max_distance=1.0)
+    >>> [(p.success, p.failure) for p in m.pairs], [u[:2] for u in m.unpaired]
+    ([(0, 0), (0, 1)], [(2, 'failure'), (1, 'success')])
+    """
+    s = np.atleast_2d(np.asarray(success_init, np.float64))
+    f = np.atleast_2d(np.asarray(failure_init, np.float64))
+    success_ids = list(range(len(s))) if success_ids is None else list(success_ids)
+    failure_ids = list(range(len(f))) if failure_ids is None else list(failure_ids)
+    if not len(s) or not len(f):
+        raise ForkError("nearest pairing needs at least one success and one failure")
+    if s.shape[1] != f.shape[1]:
+        raise ForkError(f"initial states differ in size: successes {s.shape[1]}, failures {f.shape[1]}")
+    dist = np.linalg.norm(f[:, None, :] - s[None, :, :], axis=-1)  # [Nf, Ns]
+    nearest = np.argmin(dist, axis=1)  # [Nf] first index on ties: deterministic
+    pairs, unpaired, used = [], [], set()
+    for c, r in enumerate(nearest):
+        d = float(dist[c, r])
+        if d > max_distance:
+            unpaired.append((failure_ids[c], "failure", f"nearest success {success_ids[r]} at {d:.3g} > {max_distance:g}"))
+        else:
+            pairs.append(Pair(len(pairs), success_ids[r], failure_ids[c], d))
+            used.add(int(r))
+    unpaired += [(success_ids[r], "success", "no failure has it as its nearest success")
+                 for r in range(len(s)) if r not in used]
+    return PairManifest(tuple(pairs), tuple(unpaired), float(max_distance))

@@ -3,7 +3,11 @@ truncation table, a curated LeRobotDataset and a report, all inside one folder t
 
 Output folder (a LeRobotDataset):
     data/, meta/ ...                           the curated frames, stats recomputed over them
-    meta/lerobot_fork.json                     sidecar, one record per curated episode (with its source episode)
+    meta/lerobot_fork_curation.json            rule, miner, labels, pairing and column roles used; per curated
+                                               episode its source episode, kept length and copy
+    meta/lerobot_fork_roles.json               the column roles (feature:index), for the next tool
+    meta/lerobot_fork.json                     (sources made by `lerobot-fork convert`) sidecar, one record per
+                                               curated episode (with its source episode)
     meta/lerobot_fork_truncation.{parquet,json}  the truncation table, one row per *source* episode
     report/                                    the same table standalone, forks.csv, summary.{json,md}, plots
 """
@@ -11,11 +15,12 @@ Output folder (a LeRobotDataset):
 from __future__ import annotations
 
 import json
+import os
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from lerobot_fork import __version__
 from lerobot_fork.core import FailureFork, MinerConfig, apply_rule, get_preset, mine_pairs
@@ -39,8 +44,14 @@ class CurateConfig:
     #                           shuffled_prefix | global_median_prefix | mismatched_fork_prefix | late+K
     preset: str = "paper"  # miner preset (lerobot_fork.core.config.PRESETS)
     align: str | None = None  # time | dtw; None = the preset's
+    chunk: int | None = None  # H of the action chunks; None = the preset's
+    future: int | None = None  # Delta of the future-state divergence; None = the preset's
+    min_prefix: int | None = None  # shortest failure prefix kept; None = the preset's
     seed: int = 0  # seeds the randomized rules (shuffled, equal-transitions)
-    max_pair_distance: float = 1e-6  # initial-state distance above which episodes are unpaired
+    labels: str | None = None  # labels file (CSV/JSON/parquet: episode_index, success[, pair_id]); wins over the rest
+    success_from: str | None = None  # a label source by name (curation.labels); None = the first that exists
+    pairing: str = "auto"  # auto | ids | initial | nearest (curation.pairs)
+    max_pair_distance: float | None = None  # initial-state threshold; None = from the data (auto_pair_distance)
     on_bad_pair: str = "error"  # error | skip: a pair the miner cannot use (too short) stops, or is listed
     space: str = "state"  # state | latent | hybrid (latent needs `encoder`)
     encoder: str | None = None
@@ -48,11 +59,21 @@ class CurateConfig:
     cameras: tuple | None = None
     device: str = "cpu"
     train_pairs: tuple | None = None  # only these pair ids enter the curated set (None = all)
-    quaternion_continuity: bool = True  # state space: make the adapter's quaternion blocks sign-continuous
+    quaternion_continuity: bool = True  # state space: make the quaternion blocks (column roles) sign-continuous
+    state_keys: tuple | None = None  # observation features mined; None = observation.state (+ environment_state)
+    action_keys: tuple | None = None  # action features; None = action
+    quaternion_columns: tuple | None = None  # 'feature:index' starts of quaternion blocks; None = from the data
+    discrete_action_columns: tuple | None = None  # 'feature:index' discrete action columns; None = from the data
 
     def miner(self) -> MinerConfig:
         config = get_preset(self.preset)
-        return config.replace(align=self.align) if self.align else config
+        changes = {k: v for k, v in (("align", self.align), ("chunk", self.chunk), ("future", self.future),
+                                      ("min_prefix", self.min_prefix)) if v is not None}
+        for name in ("chunk", "future", "min_prefix"):
+            value = changes.get(name)
+            if value is not None and (isinstance(value, bool) or int(value) != value):
+                raise ForkError(f"{name} must be an integer, got {value!r}", key=name)
+        return config.replace(**changes) if changes else config
 
 
 @dataclass(frozen=True)
@@ -62,37 +83,54 @@ class CurateResult:
     summary: dict
 
 
-def curate(repo_id: str, root: Path, output_repo_id: str, output_root: Path, config: CurateConfig = CurateConfig(),
-           *, overwrite: bool = False, report: bool = True, progress: bool = True,
-           robomimic_rules: tuple | None = None) -> CurateResult:
-    """Curate the local LeRobotDataset at `root` into `output_root` (see module doc). The input is only read.
-    robomimic_rules: also write `output_root/robomimic/curated.hdf5`, a copy of the source HDF5 with one filter
-    key per rule (see robomimic_export)."""
+def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Path,
+           config: CurateConfig = CurateConfig(), *, overwrite: bool = False, report: bool = True,
+           progress: bool = True, robomimic_rules: tuple | None = None, push_to_hub: bool = False) -> CurateResult:
+    """Curate the LeRobotDataset `repo_id` (at `root`, or in lerobot's cache when root is None) into
+    `output_root` (see module doc). The input is only read. robomimic_rules: also write
+    `output_root/robomimic/curated.hdf5`, a copy of the source HDF5 with one filter key per rule (see
+    robomimic_export; needs a dataset made by `lerobot-fork convert`). push_to_hub: push the curated dataset
+    with lerobot's own `LeRobotDataset.push_to_hub` once it is complete."""
 
-    from lerobot_fork.curation.observations import mining_arrays
+    from lerobot_fork.curation.labels import episode_labels
+    from lerobot_fork.curation.roles import column_roles
     from lerobot_fork.datasets.lerobot_writer import write_lerobot_dataset
-    from lerobot_fork.datasets.sidecar import read_sidecar, write_sidecar
-    from lerobot_fork.latent.observation_space import open_dataset
+    from lerobot_fork.datasets.sidecar import SIDECAR_PATH, read_sidecar, write_sidecar
+    from lerobot_fork.datasets.source import open_source_dataset
+    from lerobot_fork.latent.observation_space import episode_columns
 
-    root, output_root = Path(root), Path(output_root)
-    if output_root.resolve() == root.resolve() or output_root.resolve().is_relative_to(root.resolve()):
-        raise ForkError("the output must not be the input dataset or lie inside it", file=output_root)
     if config.on_bad_pair not in ("error", "skip"):
         raise ForkError(f"on_bad_pair must be 'error' or 'skip', got {config.on_bad_pair!r}")
     miner = config.miner()
-    dataset = open_dataset(root, repo_id)
-    sidecar = read_sidecar(root)
-    records = sidecar["episodes"]
-    if len(records) != dataset.meta.total_episodes:
-        raise ForkError(f"sidecar lists {len(records)} episodes, the dataset has {dataset.meta.total_episodes}",
-                        file=root / "meta" / "lerobot_fork.json")
+    _check_rule(config.rule)
+    dataset = open_source_dataset(repo_id, root, progress=progress)
+    root, output_root = Path(dataset.root), Path(output_root)
+    if output_root.resolve() == root.resolve() or output_root.resolve().is_relative_to(root.resolve()):
+        raise ForkError("the output must not be the input dataset or lie inside it", file=output_root)
+    sidecar = read_sidecar(root) if (root / SIDECAR_PATH).is_file() else None
+    if sidecar is not None and len(sidecar["episodes"]) != dataset.meta.total_episodes:
+        raise ForkError(f"sidecar lists {len(sidecar['episodes'])} episodes, the dataset has "
+                        f"{dataset.meta.total_episodes}", file=root / SIDECAR_PATH)
+    if robomimic_rules and sidecar is None:
+        raise ForkError("--format robomimic needs the source HDF5 named by a `lerobot-fork convert` sidecar",
+                        file=root / SIDECAR_PATH)
+    episodes = list(range(dataset.meta.total_episodes))
     lengths = np.asarray(dataset.meta.episodes["length"], np.int64)
-    ep_pairs = pair_episodes(records, file=root / "meta" / "lerobot_fork.json",
-                             max_distance=config.max_pair_distance)
+    quats, quat_source = _adapter_quaternions(dataset, sidecar, config)
+    roles = column_roles(dataset, state_keys=config.state_keys, action_keys=config.action_keys,
+                         quaternion_columns=quats, quaternion_source=quat_source,
+                         discrete_action_columns=config.discrete_action_columns)
+    labels = episode_labels(dataset, labels_file=config.labels, success_from=config.success_from, sidecar=sidecar)
+    state = episode_columns(dataset, episodes, roles.state_keys)  # {ep: [T, D]}
+    act = episode_columns(dataset, episodes, roles.action_keys)  # {ep: [T, A]}
+    records = episode_records(labels, state, sidecar)
+    where = labels.source if sidecar is None or labels.source != "sidecar" else root / SIDECAR_PATH
+    ep_pairs = pair_episodes(records, file=where, max_distance=config.max_pair_distance, mode=config.pairing)
+    obs = _mining_observations(dataset, state, roles, config, progress)
+    if progress:
+        print(f"labels: {labels.source}; pairs: {len(ep_pairs.pairs)} by {ep_pairs.source}; {roles.describe()}",
+              file=sys.stderr)
 
-    obs, act = mining_arrays(dataset, sidecar, space=config.space, encoder=config.encoder,
-                             encoder_weights=config.encoder_weights, cameras=config.cameras, device=config.device,
-                             quaternion_continuity=config.quaternion_continuity, progress=progress)
     usable, skipped = [], {}
     for pid, s, f, dist in ep_pairs.pairs:
         reason = _unusable(obs[s], obs[f], miner)
@@ -122,24 +160,41 @@ def curate(repo_id: str, root: Path, output_repo_id: str, output_root: Path, con
                            skipped, rule=config.rule, config_hash=miner.hash())
     table = to_frame(rows)
     summary = _summary(table, ep_pairs, skipped, miner, config, repo_id, root)
+    summary.update(labels=labels.as_report(), pairing_detail=ep_pairs.as_report(), roles=roles.as_report())
     if table["multiplicity"].sum() == 0:
         raise ForkError(f"rule {config.rule!r} keeps no episode", file=root)
 
     features = {k: v for k, v in dataset.meta.features.items() if k not in DEFAULT_FEATURES}
+    video_keys = [k for k, ft in features.items() if ft["dtype"] == "video"]
     plan = [(int(r.episode_index), int(r.keep_len), c) for r in table.itertuples() for c in range(int(r.multiplicity))]
-    out_records = []
+    out_episodes = [{"episode_index": k, "source_episode_index": ep, "keep_len": keep, "copy": c}
+                    for k, (ep, keep, c) in enumerate(plan)]
 
-    def episodes():
-        for new_index, (ep, keep, copy) in enumerate(tqdm(plan, desc="write curated episodes", unit="episode",
-                                                          disable=not progress)):
-            out_records.append({**records[ep], "episode_index": new_index, "source_episode_index": ep,
-                                "keep_len": keep, "copy": copy})
-            yield _episode_frames(dataset, ep, keep, features)
+    def frames():
+        for ep, keep, _ in plan:
+            yield _episode_frames(dataset, ep, keep, features, video_keys)
+
+    def videos(staging: Path):
+        from lerobot_fork.datasets.video_cut import write_kept_videos
+
+        return write_kept_videos(dataset, [(ep, keep) for ep, keep, _ in plan], staging, progress=progress)
 
     def publish(staging: Path):
-        write_sidecar(staging, {**sidecar, "episodes": out_records,
-                                "curation": {"rule": config.rule, "config_hash": miner.hash(),
-                                             "source_repo_id": repo_id, "lerobot_fork_version": __version__}})
+        from lerobot_fork.curation.roles import write_roles_file
+
+        curation_record = {"rule": config.rule, "config_hash": miner.hash(), "source_repo_id": repo_id,
+                           "lerobot_fork_version": __version__}
+        if sidecar is not None:
+            out_records = [{**sidecar["episodes"][ep], **_labelled(records[ep]), "episode_index": k,
+                            "source_episode_index": ep, "keep_len": keep, "copy": c}
+                           for k, (ep, keep, c) in enumerate(plan)]
+            write_sidecar(staging, {**sidecar, "episodes": out_records, "curation": curation_record})
+        _write_json(staging / CURATION_PATH, {"format": CURATION_FORMAT, **curation_record,
+                                              "miner": miner.to_dict(), "labels": labels.as_report(),
+                                              "pairing": ep_pairs.as_report(), "roles": roles.as_report(),
+                                              "episodes": out_episodes})
+        write_roles_file(staging, quaternion_columns=roles.refs(roles.quaternion_starts, "state"),
+                         discrete_action_columns=roles.refs(roles.discrete_action_columns, "action"))
         write_table(table, staging / "meta", TABLE_NAME)
         if robomimic_rules:
             from lerobot_fork.curation.robomimic_export import write_robomimic_copy
@@ -155,9 +210,97 @@ def curate(repo_id: str, root: Path, output_repo_id: str, output_root: Path, con
         else:
             write_table(table, staging / "report", "truncation")
 
-    write_lerobot_dataset(output_root, output_repo_id, dataset.meta.fps, features, episodes(),
-                          robot_type=dataset.meta.robot_type, overwrite=overwrite, before_publish=publish)
+    write_lerobot_dataset(output_root, output_repo_id, dataset.meta.fps, features, _Sized(frames, len(plan)),
+                          robot_type=dataset.meta.robot_type, overwrite=overwrite, before_publish=publish,
+                          videos=videos if video_keys else None, progress=progress)
+    if push_to_hub:
+        from lerobot_fork.curation.publish import push_curated
+
+        push_curated(output_repo_id, output_root)
     return CurateResult(output_root, table, summary)
+
+
+CURATION_FORMAT = "lerobot_fork.curation/1"
+CURATION_PATH = "meta/lerobot_fork_curation.json"
+
+
+class _Sized:
+    """An iterable of known length (for the writer's progress bar)."""
+
+    def __init__(self, make, n):
+        self._make, self._n = make, n
+
+    def __len__(self):
+        return self._n
+
+    def __iter__(self):
+        return iter(self._make())
+
+
+def episode_records(labels, state: dict, sidecar: dict | None) -> list[dict]:
+    """One record per episode (episode_index, success, role, pair_id, init_state, and the sidecar's fields with the
+    generator's ground truth where there is one). Pair ids: the labels file's, else the sidecar's. Initial state: the sidecar's
+    (the simulator state) where there is one, else the first frame of the mined state columns."""
+    side = {r["episode_index"]: r for r in sidecar["episodes"]} if sidecar is not None else {}
+    pair_ids = labels.pair_ids
+    if pair_ids is None and side and all(r["pair_id"] is not None for r in side.values()):
+        pair_ids = {e: int(r["pair_id"]) for e, r in side.items()}
+    records = []
+    for e in sorted(labels.success):
+        rec = side.get(e, {})
+        success = bool(labels.success[e])
+        records.append({**rec, "episode_index": e, "success": success, "role": "success" if success else "failure",
+                        "pair_id": None if pair_ids is None else pair_ids[e],
+                        "init_state": list(rec["init_state"]) if rec else state[e][0].tolist(),
+                        "true_fork": rec.get("true_fork"), "command_fork": rec.get("command_fork"),
+                        "failure_mode": rec.get("failure_mode")})
+    return records
+
+
+def _labelled(rec: dict) -> dict:
+    return {k: rec[k] for k in ("success", "role", "pair_id")}
+
+
+def _adapter_quaternions(dataset, sidecar, config):
+    """Quaternion blocks of a dataset converted before the converter wrote a roles file: its adapter spec's."""
+    from lerobot_fork.curation.observations import quaternion_columns
+    from lerobot_fork.curation.roles import ROLES_PATH
+
+    if config.quaternion_columns is not None:
+        return config.quaternion_columns, "override"
+    if sidecar is None or (Path(dataset.root) / ROLES_PATH).is_file() or config.state_keys is not None:
+        return None, None
+    starts = quaternion_columns(dataset, sidecar)
+    return (starts, f"adapter spec {sidecar['source']['adapter']}") if starts else (None, None)
+
+
+def _mining_observations(dataset, state: dict, roles, config, progress) -> dict:
+    from lerobot_fork.core.quaternions import continuous_quaternions
+    from lerobot_fork.latent.observation_space import episode_observations
+
+    if config.space != "state":
+        return episode_observations(dataset, episode_indices=None, space=config.space, encoder=config.encoder,
+                                    encoder_weights=config.encoder_weights, cameras=config.cameras,
+                                    device=config.device, progress=progress)
+    if config.quaternion_continuity and roles.quaternion_starts:
+        return {e: continuous_quaternions(o, list(roles.quaternion_starts)) for e, o in state.items()}
+    return state
+
+
+def _check_rule(rule: str) -> None:
+    from lerobot_fork.core.rules import RULES
+
+    if rule in RULES or (rule.startswith("late+") and rule[5:].isdigit()):
+        return
+    raise ForkError(f"unknown rule {rule!r}; known: {', '.join(RULES)} or late+K (K a non-negative integer)",
+                    key="rule")
+
+
+def _write_json(path: Path, obj) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.partial")
+    tmp.write_text(json.dumps(obj, indent=1))
+    os.replace(tmp, path)
 
 
 def _rule_curation(rule, rule_pairs, records, lengths, pairs, held_out, seed, miner) -> dict:
@@ -174,11 +317,13 @@ def _unusable(obs_s, obs_f, miner: MinerConfig) -> str | None:
     return None
 
 
-def _episode_frames(dataset, ep: int, keep: int, features: dict) -> dict:
+def _episode_frames(dataset, ep: int, keep: int, features: dict, video_keys=()) -> dict:
     start = int(dataset.meta.episodes["dataset_from_index"][ep])
     rows = dataset.hf_dataset.with_format("numpy")[start:start + keep]
     frames = {}
     for key, ft in features.items():
+        if key in video_keys:  # written by video_cut, not from frames
+            continue
         values = rows[key]
         if ft["dtype"] in ("image", "video"):
             values = np.stack([np.asarray(v) for v in values])

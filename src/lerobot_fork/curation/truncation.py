@@ -20,26 +20,39 @@ def keep_plan(records, lengths, pairs, mined, curation, held_out, rule) -> dict:
     ids of train pairs with a fork; curation: {episode: (keep, multiplicity)} the rule gave the mined pairs;
     held_out: pair ids left out of this split. Unpaired episodes and pairs the miner skipped: successes stay
     whole, failures are kept whole only by bc_all."""
-    pair_of = {ep: pid for pid, s, f, _ in pairs for ep in (s, f)}
+    pair_of = episode_pairs(pairs)
     plan = {}
     for rec in records:
         ep = rec["episode_index"]
-        pid = pair_of.get(ep)
-        if pid is not None and pid in held_out:
+        pids = pair_of.get(ep, [])
+        if pids and all(pid in held_out for pid in pids):
             plan[ep] = ("held_out", 0, 0)
-        elif pid in mined:
+        elif any(pid in mined for pid in pids):
             plan[ep] = ("train", *curation[ep])
         else:
             whole = rec["role"] == "success" or rule == "bc_all"
-            plan[ep] = ("unpaired" if pid is None else "skipped", *((int(lengths[ep]), 1) if whole else (0, 0)))
+            plan[ep] = ("unpaired" if not pids else "skipped", *((int(lengths[ep]), 1) if whole else (0, 0)))
     return plan
+
+
+def episode_pairs(pairs) -> dict:
+    """{episode: [pair ids]}: one pair per episode, except a success that nearest pairing gave several failures."""
+    out: dict = {}
+    for pid, s, f, _ in pairs:
+        for ep in (s, f):
+            out.setdefault(ep, []).append(pid)
+    return out
 
 
 def truncation_rows(records, lengths, pairs, forks, curation, held_out, skipped, *, rule, config_hash):
     """Rows for every episode (see keep_plan); forks: {pid: PairFork} of the mined train pairs; skipped:
     {pid: reason}."""
     plan = keep_plan(records, lengths, pairs, set(forks), curation, held_out, rule)
-    by_episode = {ep: (pid, role, dist) for pid, s, f, dist in pairs for ep, role in ((s, "success"), (f, "failure"))}
+    by_episode, pair_of = {}, episode_pairs(pairs)
+    for pid, s, f, dist in pairs:  # a success in several pairs: its first one
+        for ep, role in ((s, "success"), (f, "failure")):
+            by_episode.setdefault(ep, (pid, role, dist))
+    shared = any(len(p) > 1 for p in pair_of.values())
     rows = []
     for rec in records:
         ep = rec["episode_index"]
@@ -60,6 +73,7 @@ def truncation_rows(records, lengths, pairs, forks, curation, held_out, skipped,
             "init_distance": None if dist is None else float(dist),
             "rule": rule, "config_hash": config_hash,
             **({"skip_reason": skipped[pid]} if pid in skipped else {}),
+            **({"pair_ids": ",".join(str(p) for p in pair_of.get(ep, []))} if shared else {}),
         })
     return rows
 

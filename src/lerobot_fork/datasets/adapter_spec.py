@@ -37,6 +37,7 @@ _OPTIONAL = {
     "column_names": (dict, {}),
     "pairing": ((dict, type(None)), None),
     "quaternions": (dict, {}),  # source key -> start columns of its 4-column quaternion blocks
+    "discrete_actions": (dict, {}),  # action key -> its columns that are discrete commands (a gripper)
 }
 
 
@@ -63,6 +64,7 @@ class AdapterSpec:
     description: str = ""
     path: Path | None = None  # the file the spec was read from
     quaternions: dict[str, tuple[int, ...]] = None  # source key -> start columns of 4-column quaternion blocks
+    discrete_actions: dict[str, tuple[int, ...]] = None  # action key -> discrete command columns
 
 
 def adapter_dirs() -> list[Path]:
@@ -149,6 +151,13 @@ def parse_adapter_spec(raw: dict, *, path: Path | None = None) -> AdapterSpec:
         ):
             raise ForkError("quaternion block starts must be column indices with 4 columns to spare",
                             file=where, key=f"quaternions.{source}")
+    for source, cols in values["discrete_actions"].items():
+        dim = values["dims"].get(source)
+        if source != values["action_key"] or not isinstance(cols, list) or not all(
+            isinstance(c, int) and not isinstance(c, bool) and 0 <= c and (dim is None or c < dim) for c in cols
+        ):
+            raise ForkError("discrete action columns must be column indices of the action key",
+                            file=where, key=f"discrete_actions.{source}")
 
     success = values["success"]
     rule = success.get("rule")
@@ -194,6 +203,7 @@ def parse_adapter_spec(raw: dict, *, path: Path | None = None) -> AdapterSpec:
         description=values["description"],
         path=path,
         quaternions={k: tuple(v) for k, v in values["quaternions"].items()},
+        discrete_actions={k: tuple(v) for k, v in values["discrete_actions"].items()},
     )
 
 

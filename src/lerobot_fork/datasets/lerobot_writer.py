@@ -21,7 +21,7 @@ import io
 import os
 import shutil
 import tempfile
-from collections.abc import Callable, Iterable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -48,7 +48,7 @@ from lerobot_fork.errors import ForkError
 EpisodeArrays = Mapping[str, "np.ndarray | str"]  # {feature key: [T, ...]} plus "task": str
 
 PNG_COMPRESS_LEVEL = 6  # what lerobot's add_frame uses for "image" features
-_NO_NUMERIC_STATS = ("string", "language", "image")
+_NO_NUMERIC_STATS = ("string", "language", "image", "video")
 _SUPPORTED_DTYPES = ("float32", "float64", "int64", "int32", "int16", "int8", "uint8", "bool")
 
 
@@ -63,6 +63,8 @@ def write_lerobot_dataset(
     overwrite: bool = False,
     use_videos: bool = False,
     before_publish: Callable[[Path], None] | None = None,
+    videos: Callable[[Path], Sequence] | None = None,
+    progress: bool = True,
 ) -> Path:
     """Write `episodes` as a LeRobotDataset v3.0 at `root` and return `root`.
 
@@ -71,17 +73,24 @@ def write_lerobot_dataset(
     Each episode maps every feature key to an array [T, *shape] (shape (1,) features also take [T]) and
     "task" to a string. `before_publish(staging_root)` runs once the dataset is complete and before it
     is moved into place (e.g. to add a sidecar under meta/). On any error, nothing is left at `root`.
-    `use_videos=True` (video features) falls back to lerobot's own per-frame loop.
+    Video features: with `videos`, their files are already made: `videos(staging_root)` writes them under the
+    staging root and returns one entry per episode, in order, with `.meta` (the episode's `videos/<key>/...`
+    columns) and `.stats` ({key: per-episode stats}); the episodes then hold no arrays for those keys
+    (`datasets.video_cut.write_kept_videos` is such a function). Without it, `use_videos=True` or a video
+    feature falls back to lerobot's own per-frame loop, which encodes the frames it is given.
     """
     root = Path(root)
     features = _checked_features(features)
     with staged_directory(root, overwrite=overwrite) as staging:
-        if use_videos or any(ft["dtype"] == "video" for ft in features.values()):
+        has_video = any(ft["dtype"] == "video" for ft in features.values())
+        if videos is None and (use_videos or has_video):
             write_with_add_frame(
                 staging, repo_id, fps, features, episodes, robot_type=robot_type, use_videos=True
             )
         else:
-            _write_episodes(staging, repo_id, fps, features, episodes, robot_type=robot_type)
+            made = list(videos(staging)) if videos is not None and has_video else None
+            _write_episodes(staging, repo_id, fps, features, episodes, robot_type=robot_type, videos=made,
+                            progress=progress)
         if before_publish is not None:
             before_publish(staging)
     return root
@@ -172,29 +181,39 @@ def image_episode_stats(images: np.ndarray, feature: dict) -> dict[str, np.ndarr
 
 
 def _write_episodes(
-    root: Path, repo_id: str, fps: int, features: dict, episodes: Iterable[EpisodeArrays], *, robot_type
+    root: Path, repo_id: str, fps: int, features: dict, episodes: Iterable[EpisodeArrays], *, robot_type,
+    videos: list | None = None, progress: bool = True,
 ) -> None:
     meta = LeRobotDatasetMetadata.create(
-        repo_id, fps=fps, features=features, robot_type=robot_type, root=root, use_videos=False
+        repo_id, fps=fps, features=features, robot_type=robot_type, root=root, use_videos=videos is not None
     )
+    video_keys = {k for k, ft in features.items() if ft["dtype"] == "video"}
+    array_features = {k: ft for k, ft in features.items() if k not in video_keys}
     all_features = meta.features  # user features + DEFAULT_FEATURES, lerobot's order
     hf_schema = get_hf_features_from_features(all_features).arrow_schema
     data, episode_meta = _DataFiles(root, meta), _EpisodeMetaFiles(root, meta)
     dataset_stats = None
     try:
         for episode_index, episode in enumerate(
-            tqdm(episodes, desc="write", unit="episode", total=_length(episodes))
+            tqdm(episodes, desc="write", unit="episode", total=_length(episodes), disable=not progress)
         ):
             task = episode.get("task")
             if not isinstance(task, str) or not task:
                 raise ForkError("episode needs a non-empty 'task' string", episode=episode_index, key="task")
-            length = _episode_length(episode, features, episode_index)
-            columns = _episode_columns(episode, features, length, episode_index, data.total_frames, fps)
+            length = _episode_length(episode, array_features, episode_index)
+            columns = _episode_columns(episode, array_features, length, episode_index, data.total_frames, fps)
 
             if meta.tasks is None or task not in meta.tasks.index:
                 meta.save_episode_tasks([task])  # lerobot writes meta/tasks.parquet
             columns["task_index"] = np.full(length, meta.get_task_index(task), dtype=np.int64)  # [T]
             stats = _episode_stats(columns, all_features)
+            extra = {}
+            if videos is not None:
+                if episode_index >= len(videos):
+                    raise ForkError(f"videos made for {len(videos)} episodes only", episode=episode_index)
+                extra = dict(videos[episode_index].meta)
+                stats.update(videos[episode_index].stats)
+                stats = {k: stats[k] for k in all_features if k in stats}  # feature order, as lerobot's
             table = pa.Table.from_arrays(
                 [
                     _arrow_column(columns[key], hf_schema.field(key).type, all_features[key])
@@ -204,7 +223,7 @@ def _write_episodes(
             )
             placement = data.append(table)
             episode_meta.append(
-                {"episode_index": episode_index, "tasks": [task], "length": length, **placement}
+                {"episode_index": episode_index, "tasks": [task], "length": length, **placement, **extra}
                 | flatten_dict({"stats": stats})
             )
             # same fold as LeRobotDatasetMetadata.save_episode, so the floats match the add_frame loop

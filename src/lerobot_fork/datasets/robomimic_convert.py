@@ -44,9 +44,35 @@ def convert_robomimic(
             episodes,
             robot_type=spec.robot_type,
             overwrite=overwrite,
-            before_publish=lambda staging: write_sidecar(staging, _sidecar(hdf5, reader, spec, records)),
+            before_publish=lambda staging: _publish(staging, _sidecar(hdf5, reader, spec, records), reader, spec),
         )
     return root
+
+
+def _publish(staging: Path, sidecar: dict, reader: RobomimicReader, spec: AdapterSpec) -> None:
+    from lerobot_fork.curation.roles import write_roles_file
+
+    write_sidecar(staging, sidecar)
+    write_roles_file(staging, **spec_roles(reader.features, spec))
+
+
+def spec_roles(features: dict, spec: AdapterSpec) -> dict:
+    """The adapter's quaternion blocks and discrete action columns as 'feature:index' column references, found
+    through the feature names the reader wrote (`<key>_<i>`, or `<key>.<name>` where the spec names columns)."""
+    def column(key: str, index: int) -> str | None:
+        names = [f"{key}_{index}"]
+        if key in (spec.column_names or {}):
+            names.append(f"{key}.{spec.column_names[key][index]}")
+        for feature, ft in features.items():
+            given = list(ft.get("names") or [])
+            for name in names:
+                if name in given:
+                    return f"{feature}:{given.index(name)}"
+        return None  # a key this conversion did not write (e.g. --state-keys left it out)
+
+    quats = [column(key, b) for key, blocks in (spec.quaternions or {}).items() for b in blocks]
+    discrete = [column(key, c) for key, cols in (spec.discrete_actions or {}).items() for c in cols]
+    return {"quaternion_columns": [c for c in quats if c], "discrete_action_columns": [c for c in discrete if c]}
 
 
 class _Episodes:

@@ -40,8 +40,10 @@ def open_dataset(dataset_or_root, repo_id: str | None = None):
     root = Path(dataset_or_root)
     if not (root / "meta" / "info.json").is_file():
         raise ForkError("not a LeRobot dataset root (no meta/info.json)", file=str(root))
+    from lerobot_fork.datasets.source import video_backend
+
     try:
-        return LeRobotDataset(repo_id or f"local/{root.name}", root=root)
+        return LeRobotDataset(repo_id or f"local/{root.name}", root=root, video_backend=video_backend())
     except Exception as err:  # noqa: BLE001 - any load failure is bad input named by its root
         raise ForkError(f"cannot load the LeRobot dataset ({type(err).__name__}: {err})", file=str(root)) from None
 
