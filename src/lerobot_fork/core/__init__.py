@@ -3,7 +3,12 @@ lerobot / h5py / robosuite / torch import anywhere in this subpackage."""
 
 from lerobot_fork.core.config import PRESETS, MinerConfig, get_preset
 from lerobot_fork.core.mine import BatchForks, PairFork, mine_packed, mine_pair, mine_pairs
-from lerobot_fork.core.pairing import PairManifest, auto_pair_distance, build_nearest_manifest, build_pair_manifest
+from lerobot_fork.core.pairing import (
+    PairManifest,
+    auto_pair_distance,
+    build_nearest_manifest,
+    build_pair_manifest,
+)
 from lerobot_fork.core.rules import RULES, Curation, FailureFork, apply_rule
 from lerobot_fork.core.splits import split_pairs
 
