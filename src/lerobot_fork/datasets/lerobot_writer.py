@@ -88,9 +88,8 @@ def write_lerobot_dataset(
                 staging, repo_id, fps, features, episodes, robot_type=robot_type, use_videos=True
             )
         else:
-            made = list(videos(staging)) if videos is not None and has_video else None
-            _write_episodes(staging, repo_id, fps, features, episodes, robot_type=robot_type, videos=made,
-                            progress=progress)
+            _write_episodes(staging, repo_id, fps, features, episodes, robot_type=robot_type,
+                            videos=videos if has_video else None, progress=progress)
         if before_publish is not None:
             before_publish(staging)
     return root
@@ -182,11 +181,13 @@ def image_episode_stats(images: np.ndarray, feature: dict) -> dict[str, np.ndarr
 
 def _write_episodes(
     root: Path, repo_id: str, fps: int, features: dict, episodes: Iterable[EpisodeArrays], *, robot_type,
-    videos: list | None = None, progress: bool = True,
+    videos: Callable[[Path], Sequence] | None = None, progress: bool = True,
 ) -> None:
     meta = LeRobotDatasetMetadata.create(
         repo_id, fps=fps, features=features, robot_type=robot_type, root=root, use_videos=videos is not None
     )
+    if videos is not None:
+        videos = list(videos(root))  # the video files first: their metadata goes into every episode row
     video_keys = {k for k, ft in features.items() if ft["dtype"] == "video"}
     array_features = {k: ft for k, ft in features.items() if k not in video_keys}
     all_features = meta.features  # user features + DEFAULT_FEATURES, lerobot's order
