@@ -8,6 +8,9 @@ import json
 from pathlib import Path
 
 from lerobot_fork.sim.expert import FAILURE_MODES  # numpy only: --help stays fast
+from lerobot_fork.sim.operator import OPERATOR_FAILURE_MODES
+
+ALL_MODES = tuple(dict.fromkeys(FAILURE_MODES + OPERATOR_FAILURE_MODES))
 
 NAME = "generate"
 HELP = "Generate paired success/failure demonstrations with a known fork (simulation)."
@@ -15,9 +18,10 @@ HELP = "Generate paired success/failure demonstrations with a known fork (simula
 
 def _modes(text: str) -> tuple[str, ...]:
     modes = tuple(m.strip() for m in text.split(",") if m.strip())
-    unknown = [m for m in modes if m not in FAILURE_MODES]
+    unknown = [m for m in modes if m not in ALL_MODES]
     if not modes or unknown:
-        raise argparse.ArgumentTypeError(f"choose from {','.join(FAILURE_MODES)}; got {text!r}")
+        raise argparse.ArgumentTypeError(f"scripted: {','.join(FAILURE_MODES)}; operator: "
+                                         f"{','.join(OPERATOR_FAILURE_MODES)}; got {text!r}")
     return modes
 
 
@@ -38,8 +42,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--failure-modes",
         type=_modes,
         default=("toss",),
-        help=f"comma-separated, drawn per pair (balanced): {','.join(FAILURE_MODES)} (default: toss)",
+        help=f"comma-separated, drawn per pair (balanced); scripted: {','.join(FAILURE_MODES)}; operator: "
+        f"{','.join(OPERATOR_FAILURE_MODES)} (default: toss)",
     )
+    can.add_argument("--family", choices=["scripted", "operator"], default="scripted",
+                     help="demonstrator: scripted (reactive proportional expert) or operator (a model of a person at a "
+                          "SpaceMouse: sub-movements, drift, pauses, regrasps)")
     can.add_argument("--images", action="store_true", help="also render agentview and eye-in-hand 84x84 frames")
     can.add_argument("--valid-fraction", type=float, default=0.1, help="fraction of pairs in mask/valid")
     can.add_argument("--no-compression", action="store_true", help="write datasets without gzip")
@@ -61,6 +69,7 @@ def run(args: argparse.Namespace) -> int:
         valid_fraction=args.valid_fraction,
         compression=None if args.no_compression else "gzip",
         progress=not args.quiet,
+        family=args.family,
     )
     print(json.dumps(stats, indent=2))
     return 0

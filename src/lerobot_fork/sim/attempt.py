@@ -18,12 +18,27 @@ FAILURE = "failure"
 class ForkPlan:
     """Where a pair forks: the failure mode and the threshold `u` on that mode's progress measure."""
 
-    mode: str  # one of expert.FAILURES
+    mode: str  # one of the family's failure modes (expert.FAILURES, operator.OPERATOR_FAILURES)
     threshold: float  # u: the fork is the first step whose progress reaches u
+    family: str = "scripted"  # scripted | operator
 
     @property
-    def spec(self) -> ex.FailureSpec:
-        return ex.FAILURES[self.mode]
+    def spec(self):
+        return family_failures(self.family)[self.mode]
+
+
+FAMILIES = ("scripted", "operator")
+
+
+def family_failures(family: str) -> dict:
+    """{mode: spec (behaviour, progress kind, fork window)} of a demonstrator family."""
+    if family == "scripted":
+        return ex.FAILURES
+    if family == "operator":
+        from lerobot_fork.sim.operator import OPERATOR_FAILURES
+
+        return OPERATOR_FAILURES
+    raise ValueError(f"unknown demonstrator family {family!r}; known: {', '.join(FAMILIES)}")
 
 
 @dataclass
@@ -141,4 +156,83 @@ def run_attempt(
         timed_out=timed_out,
         phases=phases,
         notes={k: v for k, v in (behaviour.notes.items() if behaviour else ()) if isinstance(v, (int, float, str))},
+    )
+
+
+def run_operator_attempt(
+    env,
+    init_state: np.ndarray,
+    scene: ex.Scene,
+    plan: ForkPlan,
+    rng: np.random.Generator,
+    *,
+    role: str,
+    max_steps: int = 300,
+) -> Attempt:
+    """`run_attempt` for the operator family (sim/operator.py): the success operator throughout, or until the
+    failure's fork, where the mode's OperatorFailure takes over from the operator's state. The command fork is
+    the first step from the fork on whose noise-free command differs from that of a copy of the success operator
+    that goes on from the fork on the same observations (expert.commands_differ with the drift's std)."""
+    from lerobot_fork.sim import operator as op
+
+    operator = op.make_operator(scene, rng)
+    extra_after_success = int(rng.integers(1, 6))
+    behaviour_rng = np.random.default_rng(rng.integers(2**63))
+    obs = lowdim_obs(reset_to(env, init_state))
+    start = ex.Start.from_view(ex.View.from_obs(obs))
+    spec = op.OPERATOR_FAILURES[plan.mode]
+    tolerance = operator.style.as_scripted()
+
+    states, actions, rewards, obs_seq, next_seq, phases, trace = [], [], [], [], [], [], []
+    fork, command_fork, shadow, solved_at, timed_out = -1, -1, None, None, True
+    for t in range(max_steps):
+        view = ex.View.from_obs(obs)
+        trace.append(view)
+        if fork < 0:
+            progress = ex.progress(spec.progress, view, scene, start)
+            if progress is not None and progress >= plan.threshold:
+                fork = t
+                if role == FAILURE:
+                    shadow = operator.shadow()
+                    operator = spec.behaviour.take_over(operator, behaviour_rng, view)
+        phase, cmd, action = operator.act(view, obs)
+        if shadow is not None and command_fork < 0:
+            _, expert_cmd, _ = shadow.act(view, obs)
+            if ex.commands_differ(cmd, expert_cmd, tolerance):
+                command_fork = t
+        states.append(sim_state(env))
+        obs_seq.append(obs)
+        actions.append(action)
+        phases.append(phase)
+        obs = lowdim_obs(env.step(action)[0])
+        next_seq.append(obs)
+        solved = is_success(env)
+        rewards.append(1.0 if solved else 0.0)
+        if solved and solved_at is None:
+            solved_at = t
+        if role == SUCCESS and solved_at is not None and t >= solved_at + extra_after_success:
+            timed_out = False
+            break
+        if shadow is not None and operator.finished(ex.View.from_obs(obs)):
+            timed_out = False
+            break
+
+    final = ex.View.from_obs(obs)
+    rewards = np.asarray(rewards)  # [T]
+    if role == SUCCESS:
+        behaved = not timed_out and bool(rewards[-1] > 0) and is_success(env)
+    else:
+        behaved = (not timed_out and shadow is not None and not rewards.any()
+                   and operator.failed_as_intended(final, trace + [final]))
+    dones = np.zeros(len(actions), dtype=np.int64)  # [T]
+    if role == SUCCESS:
+        dones[-1] = 1
+    notes = getattr(operator, "notes", {})
+    return Attempt(
+        role=role, states=np.stack(states), actions=np.stack(actions), rewards=rewards, dones=dones,
+        obs={k: np.stack([o[k] for o in obs_seq]) for k in LOWDIM_KEYS},
+        next_obs={k: np.stack([o[k] for o in next_seq]) for k in LOWDIM_KEYS},
+        fork=fork, command_fork=fork if role == SUCCESS else command_fork,
+        failure_mode=plan.mode if role == FAILURE else "", behaved=behaved, timed_out=timed_out, phases=phases,
+        notes={k: v for k, v in notes.items() if isinstance(v, (int, float, str))},
     )

@@ -25,10 +25,20 @@ import numpy as np
 
 from lerobot_fork.errors import ForkError
 from lerobot_fork.sim import expert as ex
-from lerobot_fork.sim.attempt import FAILURE, SUCCESS, Attempt, ForkPlan, run_attempt
+from lerobot_fork.sim.attempt import (
+    FAILURE,
+    FAMILIES,
+    SUCCESS,
+    Attempt,
+    ForkPlan,
+    family_failures,
+    run_attempt,
+    run_operator_attempt,
+)
 from lerobot_fork.sim.robomimic_file import TIMING_ATTR, demo_name, write_demo, write_header, write_masks
 
-GENERATOR_VERSION = 2  # 2: demos also carry lerobot_fork_command_fork (the recorded data are unchanged)
+GENERATOR_VERSION = 3  # 2: demos carry lerobot_fork_command_fork; 3: the attrs name the demonstrator family
+#                        (the scripted family's recorded data are unchanged since 1)
 MAX_ATTEMPT_REDRAWS = 6  # per role and initial state
 MAX_INITIAL_STATES = 6  # per pair
 HDF5_LIBVER = ("v110", "v110")  # compact chunk indexes (files about 20 % smaller); readable by HDF5 >= 1.10
@@ -56,11 +66,11 @@ def pair_mode(seed: int, pair_index: int, failure_modes: tuple[str, ...]) -> str
     return failure_modes[int(order[slot])]
 
 
-def pair_plan(seed: int, pair_index: int, failure_modes: tuple[str, ...]) -> ForkPlan:
+def pair_plan(seed: int, pair_index: int, failure_modes: tuple[str, ...], family: str = "scripted") -> ForkPlan:
     mode = pair_mode(seed, pair_index, failure_modes)
-    low, high = ex.FAILURES[mode].window
+    low, high = family_failures(family)[mode].window
     threshold = float(np.random.default_rng(_seq(seed, 0, pair_index)).uniform(low, high))
-    return ForkPlan(mode=mode, threshold=threshold)
+    return ForkPlan(mode=mode, threshold=threshold, family=family)
 
 
 def reset_seeded(env, init_seed: int) -> np.ndarray:
@@ -74,11 +84,13 @@ def reset_seeded(env, init_seed: int) -> np.ndarray:
     return sim_state(env)
 
 
-def generate_pair(env, seed: int, pair_index: int, failure_modes: tuple[str, ...]) -> Pair:
-    """Generate pair `pair_index` of the file with this seed; deterministic in (seed, pair_index, modes)."""
+def generate_pair(env, seed: int, pair_index: int, failure_modes: tuple[str, ...], family: str = "scripted") -> Pair:
+    """Generate pair `pair_index` of the file with this seed; deterministic in (seed, pair_index, modes, family).
+    Both families draw the same initial states for the same seed."""
     from lerobot_fork.sim.robosuite_can import bin_centers
 
-    plan = pair_plan(seed, pair_index, failure_modes)
+    plan = pair_plan(seed, pair_index, failure_modes, family)
+    run = run_operator_attempt if family == "operator" else run_attempt
     redraws = {"success": 0, "failure": 0, "initial_state": 0}
     for draw in range(MAX_INITIAL_STATES):
         init_seed = int(_seq(seed, 2, pair_index, draw).generate_state(1)[0])
@@ -90,7 +102,7 @@ def generate_pair(env, seed: int, pair_index: int, failure_modes: tuple[str, ...
             for k in range(MAX_ATTEMPT_REDRAWS):
                 reset_seeded(env, init_seed)  # fresh controller and solver state for every attempt
                 rng = np.random.default_rng(_seq(seed, 3, pair_index, draw, role_index, k))
-                attempt = run_attempt(env, init_state, scene, plan, rng, role=role)
+                attempt = run(env, init_state, scene, plan, rng, role=role)
                 if attempt.behaved:
                     attempts[role] = attempt
                     break
@@ -118,9 +130,9 @@ def _worker_env():
     return _WORKER_ENV
 
 
-def _pair_job(job: tuple[int, int, tuple[str, ...]]) -> Pair:
-    seed, pair_index, modes = job
-    return generate_pair(_worker_env(), seed, pair_index, modes)
+def _pair_job(job: tuple[int, int, tuple[str, ...], str]) -> Pair:
+    seed, pair_index, modes, family = job
+    return generate_pair(_worker_env(), seed, pair_index, modes, family)
 
 
 def _quiet_worker():
@@ -129,8 +141,8 @@ def _quiet_worker():
     logging.getLogger("robosuite_logs").setLevel(logging.ERROR)
 
 
-def _iter_pairs(seed: int, pairs: int, modes: tuple[str, ...], workers: int):
-    jobs = [(seed, i, modes) for i in range(pairs)]
+def _iter_pairs(seed: int, pairs: int, modes: tuple[str, ...], workers: int, family: str = "scripted"):
+    jobs = [(seed, i, modes, family) for i in range(pairs)]
     if workers <= 1:
         _quiet_worker()
         yield from map(_pair_job, jobs)
@@ -152,16 +164,30 @@ def _split(seed: int, pairs: int, valid_fraction: float) -> set[int]:
     return {int(i) for i in rng.choice(pairs, size=n_valid, replace=False)} if n_valid else set()
 
 
+def family_settings(family: str) -> dict:
+    """What a family draws per attempt (ranges), for the file's generator attributes."""
+    if family == "operator":
+        from lerobot_fork.sim.operator import STYLE_RANGES
+
+        return {"style_ranges": STYLE_RANGES}
+    return {"style": "expert.Style.draw", "noise": "white Gaussian on the position and rotation command"}
+
+
 def _summary(values: list[int]) -> dict:
     a = np.asarray(values)
     return {"median": float(np.median(a)), "min": int(a.min()), "max": int(a.max())} if a.size else {}
 
 
-def _check_args(out: Path, pairs: int, failure_modes, workers, valid_fraction, overwrite) -> tuple[str, ...]:
+def _check_args(out: Path, pairs: int, failure_modes, workers, valid_fraction, overwrite,
+                family: str = "scripted") -> tuple[str, ...]:
+    if family not in FAMILIES:
+        raise ForkError(f"family must be one of {', '.join(FAMILIES)}, got {family!r}")
+    known = family_failures(family)
     modes = tuple(failure_modes)
-    unknown = [m for m in modes if m not in ex.FAILURES]
+    unknown = [m for m in modes if m not in known]
     if not modes or unknown:
-        raise ForkError(f"failure modes must be among {', '.join(ex.FAILURES)}; got {', '.join(modes) or 'none'}")
+        raise ForkError(f"failure modes of the {family} family must be among {', '.join(known)}; "
+                        f"got {', '.join(modes) or 'none'}")
     if len(set(modes)) != len(modes):
         raise ForkError(f"failure modes repeat: {', '.join(modes)}")
     if pairs < 1:
@@ -188,12 +214,15 @@ def generate_can_paired(
     valid_fraction: float = 0.1,
     compression: str | None = "gzip",
     progress: bool = True,
+    family: str = "scripted",
 ) -> dict:
     """Write `pairs` success/failure pairs of PickPlaceCan to `out` (RoboMimic HDF5) and return the stats.
 
     workers: processes for the simulation (default: every core). failure_modes: drawn per pair from these
     (toss, drop, wrong_bin, miss), balanced in blocks. images: also render agentview and eye-in-hand 84x84
     frames from the stored states (a second pass, see `render`). valid_fraction: pairs in mask/valid.
+    family: the demonstrator, "scripted" (sim/expert.py) or "operator" (sim/operator.py, a model of a person at
+    a SpaceMouse, with failure modes toss, knock, dropback, hesitate).
     """
     import h5py
     from tqdm import tqdm
@@ -202,7 +231,7 @@ def generate_can_paired(
     from lerobot_fork.sim.robosuite_can import default_env_args
 
     out = Path(out)
-    modes = _check_args(out, pairs, failure_modes, workers, valid_fraction, overwrite)
+    modes = _check_args(out, pairs, failure_modes, workers, valid_fraction, overwrite, family)
     workers = min(workers or os.cpu_count() or 1, pairs)
     valid = _split(seed, pairs, valid_fraction)
     tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
@@ -219,7 +248,8 @@ def generate_can_paired(
         with h5py.File(tmp, "w", libver=HDF5_LIBVER) as f:
             data = f.create_group("data")
             pair_iter = tqdm(
-                _iter_pairs(seed, pairs, modes, workers), total=pairs, desc="pairs", unit="pair", disable=not progress
+                _iter_pairs(seed, pairs, modes, workers, family), total=pairs, desc="pairs", unit="pair",
+                disable=not progress,
             )
             for pair in pair_iter:
                 for offset, attempt in enumerate((pair.success, pair.failure)):
@@ -249,8 +279,10 @@ def generate_can_paired(
                 "package_version": __version__,
                 "seed": int(seed),
                 "pairs": int(pairs),
+                "family": family,
+                "family_settings": family_settings(family),
                 "failure_modes": list(modes),
-                "fork_windows": {m: list(ex.FAILURES[m].window) for m in modes},
+                "fork_windows": {m: list(family_failures(family)[m].window) for m in modes},
                 "mode_counts": mode_counts,
                 "redraws": redraws,
                 "failure_redraws_by_mode": failure_redraws_by_mode,
