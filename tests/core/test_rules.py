@@ -69,3 +69,30 @@ def test_unknown_rule_and_bad_keep():
         apply_rule("nope", _pairs())
     with pytest.raises(ForkError, match="keep_len"):
         apply_rule("cop_prefix", [FailureFork(0, "s", "f", 10, 10, 11)])
+
+
+BAD_RULES = ["late+-5", "late+-100", "late+abc", "late+", "late+1.5", "late+ 3", "late+²", "late+" + "9" * 20,
+             "late+9223372036854775808", "Cop_Prefix", "late", ""]
+
+
+@pytest.mark.parametrize("rule", BAD_RULES)
+def test_bad_rule_is_refused_by_name(rule):
+    from lerobot_fork.core.rules import parse_rule
+
+    with pytest.raises(ForkError, match="rule") as err:
+        parse_rule(rule)
+    assert err.value.key == "rule" and repr(rule) in str(err.value)
+    with pytest.raises(ForkError):
+        apply_rule(rule, _pairs(2))
+
+
+def test_late_k_bounds_and_canonical_name():
+    from lerobot_fork.core.rules import MAX_LATE_K, canonical_rule
+
+    p = _pairs()
+    assert _fail_keep(apply_rule("late+0", p)).tolist() == [q.keep_len for q in p]
+    huge = _fail_keep(apply_rule(f"late+{MAX_LATE_K}", p))  # no int64 overflow: clipped to the failure
+    assert huge.tolist() == [q.failure_len for q in p] and (huge >= 0).all()
+    assert canonical_rule("late+016") == "late+16" and canonical_rule("late+0") == "late+0"
+    with pytest.raises(ForkError, match="K >= 0"):
+        apply_rule("late_k", p, k=-5)

@@ -4,6 +4,7 @@ of frames kept (0 = dropped) and a multiplicity (copies in the curated set) out.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -117,9 +118,12 @@ def mismatched_fork_prefix(pairs, **_):
 
 
 def late_k(pairs, k=16, **_):
-    """CoP prefix extended k frames past the fork, clipped to the failure length."""
+    """CoP prefix extended k >= 0 frames past the fork, clipped to the failure length."""
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 0:
+        raise ForkError(f"late+K needs an integer K >= 0, got {k!r}", key="rule")
     tf, keep = _lengths(pairs)
-    return _build(f"late+{k}", pairs, np.minimum(tf, keep + k))
+    extra = min(int(k), int(tf.max()) if len(tf) else 0)  # no int64 overflow for a huge K: the clip is the same
+    return _build(f"late+{k}", pairs, np.minimum(tf, keep + extra))
 
 
 RULES: dict[str, Callable] = {
@@ -135,6 +139,35 @@ RULES: dict[str, Callable] = {
 }
 
 
+_LATE = re.compile(r"late\+([0-9]+)")  # ASCII digits only: str.isdigit() also takes '²' and '٣'
+MAX_LATE_K = 2**63 - 1  # K beyond int64 is refused (no frame count comes near it)
+
+
+def parse_rule(rule: str) -> tuple[str, int | None]:
+    """(name in RULES, K) of a rule name; 'late+K' (K a decimal integer >= 0) is ('late_k', K). Anything else
+    is a ForkError naming the rule, raised before any data is read.
+
+    >>> parse_rule("late+016"), parse_rule("cop_prefix")
+    (('late_k', 16), ('cop_prefix', None))
+    """
+    if isinstance(rule, str) and rule in RULES:
+        return rule, None
+    match = _LATE.fullmatch(rule) if isinstance(rule, str) else None
+    if match is None:
+        hint = " (K a non-negative integer)" if isinstance(rule, str) and rule.startswith("late") else ""
+        raise ForkError(f"unknown rule {rule!r}; known: {', '.join(RULES)} or late+K{hint}", key="rule")
+    digits = match.group(1).lstrip("0") or "0"
+    if len(digits) > len(str(MAX_LATE_K)) or int(digits) > MAX_LATE_K:
+        raise ForkError(f"rule {rule!r}: K must be at most {MAX_LATE_K}", key="rule")
+    return "late_k", int(digits)
+
+
+def canonical_rule(rule: str) -> str:
+    """The rule's name as outputs record it ('late+016' -> 'late+16'); refuses what parse_rule refuses."""
+    name, k = parse_rule(rule)
+    return f"late+{k}" if name == "late_k" and k is not None else name
+
+
 def apply_rule(rule: str, pairs: Sequence[FailureFork], *, seed: int = 0, min_prefix: int = 12, k: int = 16) -> Curation:
     """Apply a named rule. 'late+16' is accepted for late_k with k=16.
 
@@ -142,10 +175,9 @@ def apply_rule(rule: str, pairs: Sequence[FailureFork], *, seed: int = 0, min_pr
     >>> apply_rule("late+16", p).as_dict()
     {'s0': (100, 1), 'f0': (46, 1)}
     """
-    if rule.startswith("late+"):
-        rule, k = "late_k", int(rule[5:])
-    if rule not in RULES:
-        raise ForkError(f"unknown rule {rule!r}; known: {', '.join(RULES)} (or late+K)")
+    rule, given_k = parse_rule(rule)
+    if given_k is not None:
+        k = given_k
     for p in pairs:
         if not 0 <= p.keep_len <= p.failure_len:
             raise ForkError(f"pair {p.pair_id}: keep_len {p.keep_len} outside [0, {p.failure_len}]")
