@@ -82,7 +82,7 @@ PLAIN_FPS = 10
 
 
 def write_plain_lerobot_dataset(root: Path, repo_id: str = "local/plain", pairs: int = 4, *, seed: int = 0,
-                                labels: str | None = "next.success", video: bool = False,
+                                labels: str | None = "next.success", video: bool = False, image: bool = False,
                                 image_shape=(24, 32, 3), lengths=(40, 60), init_noise: float = 0.0,
                                 state_names=None) -> dict:
     """A LeRobotDataset written with lerobot's own API (`LeRobotDataset.create` / `add_frame` / `save_episode` /
@@ -92,7 +92,8 @@ def write_plain_lerobot_dataset(root: Path, repo_id: str = "local/plain", pairs:
     Features: observation.state [3] (gripper x, y, opening), observation.environment_state [2] (object x, y),
     action [3] (dx, dy, gripper command -1/+1), and per `labels`: "next.success" (bool, True on a success's last
     frame), "next.reward" (float32, 1 on a success's last frame), or None (no label feature). video=True adds an
-    mp4 camera `observation.images.top` that draws the gripper and the object. init_noise > 0 perturbs each
+    mp4 camera `observation.images.top` that draws the gripper and the object (image=True: the same camera as PNG
+    frames in the data parquet). init_noise > 0 perturbs each
     failure's initial state (logs without exact resets). Returns {"forks": {failure episode: planted fork},
     "success": {episode: bool}, "pair_id": {episode: pair}}.
     """
@@ -110,8 +111,8 @@ def write_plain_lerobot_dataset(root: Path, repo_id: str = "local/plain", pairs:
         features["next.reward"] = {"dtype": "float32", "shape": (1,), "names": None}
     elif labels is not None:
         raise ValueError(f"labels must be 'next.success', 'next.reward' or None, got {labels!r}")
-    if video:
-        features["observation.images.top"] = {"dtype": "video", "shape": tuple(image_shape),
+    if video or image:  # an mp4 camera, or PNG frames stored in the data parquet
+        features["observation.images.top"] = {"dtype": "video" if video else "image", "shape": tuple(image_shape),
                                               "names": ["height", "width", "channels"]}
     from lerobot_fork.datasets.source import video_backend
 
@@ -139,7 +140,7 @@ def write_plain_lerobot_dataset(root: Path, repo_id: str = "local/plain", pairs:
                         frame["next.success"] = np.array([success and last])
                     elif labels == "next.reward":
                         frame["next.reward"] = np.array([1.0 if success and last else 0.0], np.float32)
-                    if video:
+                    if video or image:
                         frame["observation.images.top"] = _draw(states[t], obj, image_shape)
                     dataset.add_frame(frame)
                 dataset.save_episode()

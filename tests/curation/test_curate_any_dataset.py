@@ -209,6 +209,24 @@ def test_video_dataset_cut_in_the_files(with_video, tmp_path):
     assert total == int(kept.drop_duplicates("episode_index").keep_len.sum())  # post-fork frames are not in the files
 
 
+def test_image_dataset(tmp_path):
+    root = tmp_path / "img"
+    write_plain_lerobot_dataset(root, REPO, pairs=2, seed=7, image=True)
+    res = curate(REPO, root, "local/out", tmp_path / "out", CurateConfig(), progress=False)
+    src = LeRobotDataset(REPO, root=root, video_backend="pyav")
+    cur = LeRobotDataset("local/out", root=tmp_path / "out", video_backend="pyav")
+    assert cur.meta.features["observation.images.top"]["dtype"] == "image"
+    kept = res.table[res.table.multiplicity > 0]
+    k = 0
+    for r in kept.itertuples():
+        start = int(src.meta.episodes["dataset_from_index"][int(r.episode_index)])
+        for t in (0, int(r.keep_len) - 1):
+            np.testing.assert_array_equal(cur[k + t]["observation.images.top"].numpy(),
+                                          src[start + t]["observation.images.top"].numpy())
+        k += int(r.keep_len)
+    assert k == len(cur)
+
+
 def _frames_in(path):
     import av
 
