@@ -110,7 +110,8 @@ def run(args) -> int:
     if "fork_error" in s:
         fe = s["fork_error"]
         print(f"against true forks: median |err| {fe['median_abs']:.1f}, within 8: {fe['within_8']:.2f}, "
-              f"max {fe['max_abs']}")
+              f"max {fe['max_abs']}; late by > 8: {fe['late_8']:.2f} (worst +{fe['worst_late']}), worst early "
+              f"{fe['worst_early']}; pre-fork frames kept {fe['kept_prefork']:.2f}")
     print(f"output: {result.output_root}  (report: {result.output_root / 'report'})")
     if rules:
         print(f"robomimic copy with filter keys {', '.join(rules)}: {result.output_root / 'robomimic' / 'curated.hdf5'}")

@@ -358,8 +358,10 @@ def _summary(table, ep_pairs, skipped, miner, config, repo_id, root) -> dict:
     truth = fail.dropna(subset=[column, "tau_f"])
     truth = truth[truth[column] >= 0]
     if len(truth):
-        err = (truth["tau_f"].astype(int) - truth[column].astype(int)).to_numpy()
-        out["fork_error"] = {"truth": column, "pairs": len(err), "median_abs": float(np.median(np.abs(err))),
-                             "mean_abs": float(np.mean(np.abs(err))), "within_4": float(np.mean(np.abs(err) <= 4)),
-                             "within_8": float(np.mean(np.abs(err) <= 8)), "max_abs": int(np.abs(err).max())}
+        from lerobot_fork.evaluation.fork_accuracy import summarize_errors
+
+        true = truth[column].astype(int).to_numpy()
+        err = truth["tau_f"].astype(int).to_numpy() - true
+        keep = np.minimum(truth["length"].to_numpy(), np.maximum(miner.min_prefix, truth["tau_f"].astype(int)))
+        out["fork_error"] = {"truth": column, **summarize_errors(err, true, keep)}
     return json.loads(json.dumps(out))

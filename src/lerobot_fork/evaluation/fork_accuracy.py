@@ -27,11 +27,28 @@ class ForkAccuracy:
     summary: pd.DataFrame  # one row per (preset, align, failure_mode incl. "all")
 
 
-def summarize_errors(errors: np.ndarray) -> dict:
-    a = np.abs(np.asarray(errors))
-    return {"pairs": len(a), "median_abs": float(np.median(a)), "mean_abs": float(a.mean()),
-            "within_4": float(np.mean(a <= 4)), "within_8": float(np.mean(a <= 8)), "max_abs": int(a.max()),
-            "beyond_20": int(np.sum(a > 20)), "mean_signed": float(np.mean(errors))}
+def summarize_errors(errors: np.ndarray, truth: np.ndarray | None = None, keep: np.ndarray | None = None) -> dict:
+    """Accuracy of mined forks (errors = mined - true, [P]), with safety apart from waste: late errors keep
+    post-fork frames (unsafe), early ones lose pre-fork frames (wasted data). With the true forks and the kept
+    lengths [P]: the fraction of truly pre-fork failure frames kept, and of the kept frames that are post-fork.
+
+    >>> d = summarize_errors(np.array([0, 10, -6]), truth=np.array([20, 20, 30]), keep=np.array([20, 30, 24]))
+    >>> d["late_8"], d["worst_late"], d["worst_early"], round(d["kept_prefork"], 3), round(d["kept_postfork"], 3)
+    (0.333, 10, -6, 0.914, 0.135)
+    """
+    errors = np.asarray(errors)
+    a = np.abs(errors)
+    out = {"pairs": len(a), "median_abs": float(np.median(a)), "mean_abs": float(a.mean()),
+           "within_4": float(np.mean(a <= 4)), "within_8": float(np.mean(a <= 8)), "max_abs": int(a.max()),
+           "beyond_20": int(np.sum(a > 20)), "mean_signed": float(np.mean(errors)),
+           "late_4": round(float(np.mean(errors > 4)), 3), "late_8": round(float(np.mean(errors > 8)), 3),
+           "worst_late": int(max(errors.max(), 0)), "worst_early": int(min(errors.min(), 0))}
+    if truth is not None and keep is not None:
+        truth, keep = np.asarray(truth), np.asarray(keep)
+        pre = np.minimum(keep, truth)  # [P] kept frames before the fork
+        out["kept_prefork"] = float(pre.sum() / max(truth.sum(), 1))
+        out["kept_postfork"] = float((keep - pre).sum() / max(keep.sum(), 1))
+    return out
 
 
 TRUTHS = ("command_fork", "true_fork")
@@ -78,13 +95,16 @@ def evaluate_forks(repo_id: str, root: Path, presets=("paper",), aligns=("time",
                              "failure_episode": int(f), "failure_mode": records[f].get("failure_mode") or "unknown",
                              "tf": int(forks.tf[k]), "tau_f": int(forks.tau_f[k]), "truth": truth,
                              "true_fork": int(records[f]["true_fork"]), "command_fork": records[f].get("command_fork"),
-                             "error": int(forks.tau_f[k]) - true, "fallback": bool(forks.fallback[k])})
+                             "error": int(forks.tau_f[k]) - true, "keep_len": int(forks.keep_len[k]),
+                             "fallback": bool(forks.fallback[k])})
     per_pair = pd.DataFrame(rows)
     summary = []
     for (preset, align), group in per_pair.groupby(["preset", "align"], sort=False):
         for mode, sub in [("all", group), *sorted(group.groupby("failure_mode"))]:
             summary.append({"preset": preset, "align": align, "space": space, "truth": truth, "failure_mode": mode,
-                            **summarize_errors(sub["error"].to_numpy()), "fallback_rate": float(sub["fallback"].mean())})
+                            **summarize_errors(sub["error"].to_numpy(), (sub["tau_f"] - sub["error"]).to_numpy(),
+                                               sub["keep_len"].to_numpy()),
+                            "fallback_rate": float(sub["fallback"].mean())})
     return ForkAccuracy(per_pair, pd.DataFrame(summary))
 
 
@@ -132,7 +152,8 @@ def write_fork_accuracy(result: ForkAccuracy, out_dir: Path) -> Path:
 
 def _markdown(summary: pd.DataFrame) -> str:
     cols = ["preset", "align", "truth", "failure_mode", "pairs", "median_abs", "mean_abs", "within_4", "within_8", "max_abs",
-            "beyond_20", "mean_signed", "fallback_rate"]
+            "beyond_20", "mean_signed", "late_4", "late_8", "worst_late", "worst_early", "kept_prefork",
+            "kept_postfork", "fallback_rate"]
     lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     for r in summary[cols].itertuples(index=False):
         lines.append("| " + " | ".join(f"{v:.3f}" if isinstance(v, float) else str(v) for v in r) + " |")
