@@ -279,3 +279,79 @@ def test_no_demos(tmp_path):
     with pytest.raises(ForkError, match="no demos") as err:
         read_all(path)
     assert err.value.file == path
+
+
+def test_corrupt_object_header_names_file_demo_and_key(make_robomimic):
+    import h5py
+
+    path, _ = make_robomimic(1)
+    with h5py.File(path) as f:
+        address = h5py.h5o.get_info(f["data/demo_1/rewards"].id).addr  # the dataset's object header
+    blob = bytearray(path.read_bytes())
+    assert blob[address] == 1  # object header version 1
+    blob[address] = 7
+    path.write_bytes(bytes(blob))
+    with pytest.raises(ForkError, match="corrupt object header") as err:  # h5py says KeyError
+        read_all(path)
+    assert (err.value.file, err.value.episode, err.value.key) == (path, "demo_1", "rewards")
+
+
+BAD_ATTRS = {
+    "num_samples a float": ({"num_samples": 30.5}, "attrs/num_samples", "expected an integer"),
+    "num_samples a string": ({"num_samples": "thirty"}, "attrs/num_samples", "expected an integer"),
+    "num_samples an array": ({"num_samples": np.array([30, 30])}, "attrs/num_samples", "expected an integer"),
+    "num_samples a bool": ({"num_samples": True}, "attrs/num_samples", "expected an integer"),
+    "true fork before the episode": ({"lerobot_fork_true_fork": -5}, "attrs/lerobot_fork_true_fork",
+                                     "outside the episode"),
+    "true fork beyond the episode": ({"lerobot_fork_true_fork": 30}, "attrs/lerobot_fork_true_fork",
+                                     "outside the episode"),
+    "command fork far beyond": ({"lerobot_fork_command_fork": 10**6}, "attrs/lerobot_fork_command_fork",
+                                "outside the episode"),
+    "pair id -1": ({"lerobot_fork_pair_id": -1}, "attrs/lerobot_fork_pair_id", "pair id must be >= 0"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_ATTRS))
+def test_bad_attribute_names_file_demo_and_key(make_robomimic, case):
+    attrs, key, message = BAD_ATTRS[case]
+    path, _ = make_robomimic(1, lengths=[30, 30], edit=lambda d: d["demo_1"]["attrs"].update(attrs))
+    with pytest.raises(ForkError, match=message) as err:
+        read_all(path)
+    assert (err.value.file, err.value.episode, err.value.key) == (path, "demo_1", key)
+
+
+def test_fork_at_the_last_frame_and_minus_one_are_accepted(make_robomimic):
+    def mark(demos):
+        demos["demo_0"]["attrs"].update(lerobot_fork_true_fork=-1, lerobot_fork_pair_id=0)
+        demos["demo_1"]["attrs"].update(lerobot_fork_true_fork=29, lerobot_fork_pair_id=0)
+
+    path, _ = make_robomimic(1, lengths=[30, 30], edit=mark)
+    assert [e.record["true_fork"] for e in read_all(path)[1]] == [-1, 29]
+
+
+NARROW = {  # how a float feature is stored -> words of the warning
+    "float16 obs": (lambda a: a.astype(np.float16), "obs/object", "stored as float16"),
+    "uint8 obs": (lambda a: (np.abs(a) * 10).astype(np.uint8), "obs/object", "stored as uint8"),
+    "bool actions": (lambda a: a > 0, "actions", "stored as bool"),
+    "absurd finite values": (lambda a: a * 1e6, "obs/object", "beyond +-1000"),
+}
+
+
+@pytest.mark.parametrize("case", list(NARROW))
+def test_narrow_dtypes_and_absurd_values_are_one_warning_line(make_robomimic, case):
+    change, key, words = NARROW[case]
+
+    def edit(demos):
+        for demo in demos.values():
+            demo[key] = change(demo[key])
+
+    path, _ = make_robomimic(2, edit=edit)
+    with RobomimicReader(path, SPEC) as reader:
+        list(reader)
+        lines = reader.warnings.lines()
+    mine = [line for line in lines if f"key {key}:" in line]
+    assert len(mine) == 1 and words in mine[0] and f"file {path}" in mine[0] and "episode demo_0" in mine[0]
+    assert "(and 3 more episode(s))" in mine[0]
+    with RobomimicReader(make_robomimic(2)[0], SPEC) as clean:  # an unchanged file says nothing
+        list(clean)
+        assert clean.warnings.lines() == []

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 from lerobot_fork.datasets.adapter_spec import AdapterSpec, load_adapter_spec
@@ -21,13 +22,15 @@ def convert_robomimic(
     cameras: list[str] | None = None,
     min_length: int = DEFAULT_MIN_LENGTH,
     overwrite: bool = False,
+    progress: bool = True,
 ) -> Path:
     """Convert a RoboMimic HDF5 file into a LeRobotDataset at `root` and return `root`.
 
     Every demo becomes one episode, in demo order (demo_0, demo_1, ...); `meta/lerobot_fork.json` keeps
     per episode the success label, source demo, masks, initial state, model file and ground truth.
     A bad input raises ForkError naming the file, demo and key, and leaves nothing at `root`.
-    The input file is only read.
+    The input file is only read. Dtype casts of float features and implausible values are warnings: one line
+    each on stderr (unless not `progress`) and in the sidecar's "warnings" list, which curate's report repeats.
     """
     hdf5, root = Path(hdf5), Path(root)
     if hdf5.resolve().is_relative_to(root.resolve()):
@@ -45,7 +48,11 @@ def convert_robomimic(
             robot_type=spec.robot_type,
             overwrite=overwrite,
             before_publish=lambda staging: _publish(staging, _sidecar(hdf5, reader, spec, records), reader, spec),
+            progress=progress,
         )
+        if progress:
+            for line in reader.warnings.lines():
+                print(f"warning: {line}", file=sys.stderr)
     return root
 
 
@@ -105,4 +112,5 @@ def _sidecar(hdf5: Path, reader: RobomimicReader, spec: AdapterSpec, records: li
             "adapter": spec.family,
         },
         "episodes": records,
+        "warnings": reader.warnings.lines(),
     }

@@ -9,6 +9,10 @@ Ground truth written by lerobot-fork's generator, when present: demo attrs lerob
 lerobot_fork_role, lerobot_fork_true_fork, lerobot_fork_command_fork, lerobot_fork_failure_mode.
 
 Each demo is read with one h5py read per key and checked with vectorised numpy (no per-frame Python).
+Whatever h5py raises on a damaged file (a corrupt object header is a KeyError, a bad attribute a ValueError or
+TypeError) becomes a ForkError naming the file, the demo and the key being read. Float features stored as
+bool/uint8/float16/integers and finite values beyond `plausible_abs` load, with one warning line each in
+`reader.warnings` (datasets.plausibility); ground-truth attributes outside the episode are errors.
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ import numpy as np
 from lerobot.utils.constants import ACTION, DONE, OBS_ENV_STATE, OBS_IMAGES, OBS_STATE, REWARD
 
 from lerobot_fork.datasets.adapter_spec import AdapterSpec
+from lerobot_fork.datasets.plausibility import PLAUSIBLE_ABS, Warnings
 from lerobot_fork.errors import ForkError
 
 GROUND_TRUTH_ATTRS = {  # sidecar field -> demo attribute written by the generator
@@ -34,6 +39,10 @@ GROUND_TRUTH_ATTRS = {  # sidecar field -> demo attribute written by the generat
     "failure_mode": "lerobot_fork_failure_mode",
 }
 ROLES = ("success", "failure")
+FORK_ATTRS = ("true_fork", "command_fork")  # -1 (a success: no fork) or a frame of the episode
+# what h5py and numpy raise on damaged files and attributes (a corrupt object header is a KeyError)
+_READ_ERRORS = (KeyError, OSError, RuntimeError, ValueError, TypeError, UnicodeDecodeError, AttributeError,
+                IndexError)
 DEFAULT_MIN_LENGTH = 20  # H + Delta of the fork rule: shorter demos cannot be mined
 
 
@@ -55,7 +64,7 @@ class RobomimicReader:
 
     `state_keys` replaces the spec's state keys. `cameras=None` takes the spec's cameras that the file has,
     `cameras=[]` none, and a list names obs keys that must be present. Demos shorter than `min_length`
-    frames are refused.
+    frames are refused. `warnings.lines()` lists the dtype casts and implausible values met so far.
 
     >>> with RobomimicReader(path, load_adapter_spec("robomimic_can_paired")) as reader:  # doctest: +SKIP
     ...     reader.features[OBS_STATE]["shape"], len(reader)
@@ -70,8 +79,11 @@ class RobomimicReader:
         state_keys: list[str] | None = None,
         cameras: list[str] | None = None,
         min_length: int = DEFAULT_MIN_LENGTH,
+        plausible_abs: float = PLAUSIBLE_ABS,
     ):
         self.path = Path(hdf5)
+        self.warnings = Warnings(plausible_abs)
+        self._at: tuple[str | None, str | None] = (None, None)  # (demo, key) being read, for error messages
         self.spec = spec
         self.state_keys = tuple(state_keys) if state_keys is not None else spec.state_keys
         self.env_keys = spec.environment_state_keys
@@ -88,10 +100,16 @@ class RobomimicReader:
         except (OSError, ValueError) as err:
             raise ForkError(f"cannot open HDF5 (corrupt or truncated?): {err}", file=self.path) from err
         try:
-            self._open()
+            with self._reading(None, "data"):
+                self._open()
         except BaseException:
             self._file.close()
             raise
+
+    def _reading(self, demo: str | None, key: str | None):
+        """Context: h5py/numpy errors inside become a ForkError naming the file, demo and key being read."""
+        self._at = (demo, key)
+        return _ReadGuard(self)
 
     # -- layout -------------------------------------------------------------------------------------------
 
@@ -100,7 +118,7 @@ class RobomimicReader:
         if not isinstance(data, h5py.Group):
             raise ForkError("no 'data' group", file=self.path, key="data")
         self._data = data
-        self.demos = sorted(data.keys(), key=_natural_key)
+        self.demos = sorted((str(name) for name in data), key=_natural_key)
         if not self.demos:
             raise ForkError("no demos under data/", file=self.path, key="data")
         self.env_args = self._env_args()
@@ -118,6 +136,7 @@ class RobomimicReader:
         self.features = self._features(first)
 
     def _env_args(self) -> dict:
+        self._at = (None, "data.attrs/env_args")
         raw = self._data.attrs.get("env_args")
         if raw is None:
             raise ForkError(
@@ -139,15 +158,18 @@ class RobomimicReader:
             return {}
         masks = {}
         for name in group:
+            self._at = (None, f"mask/{name}")
             try:
                 masks[name] = frozenset(_text(v) for v in np.atleast_1d(group[name][()]))
-            except OSError as err:
-                raise ForkError(f"cannot read: {err}", file=self.path, key=f"mask/{name}") from err
+            except _READ_ERRORS as err:
+                raise ForkError(f"cannot read (corrupt file?): {type(err).__name__}: {err}", file=self.path,
+                                key=f"mask/{name}") from err
         return masks
 
     def _columns(self, demo: str, key: str) -> int:
         """Number of columns of a [T, D] source key, from the spec or else from the first demo."""
-        dataset = self._data[demo].get(key)
+        self._at = (demo, key)
+        dataset = self._child(self._child(self._data, demo, demo, f"data/{demo}"), key, demo, key)
         if not isinstance(dataset, h5py.Dataset):
             raise ForkError("missing key", file=self.path, episode=demo, key=key)
         if dataset.ndim != 2:
@@ -167,7 +189,9 @@ class RobomimicReader:
 
     def _cameras(self, demo: str) -> dict[str, str]:
         """obs key -> camera name: the spec's cameras present in the file, or the requested ones (all required)."""
-        obs = self._data[demo].get("obs", {})
+        self._at = (demo, "obs")
+        obs = self._child(self._child(self._data, demo, demo, f"data/{demo}"), "obs", demo, "obs")
+        obs = obs if isinstance(obs, h5py.Group) else {}
         if self._requested_cameras is None:
             keys = [key for key in self.spec.cameras if key in obs]
         else:
@@ -177,6 +201,7 @@ class RobomimicReader:
                     raise ForkError("camera not in the file", file=self.path, episode=demo, key=f"obs/{key}")
         cameras = {}
         for key in keys:
+            self._at = (demo, f"obs/{key}")
             shape, dtype = obs[key].shape, obs[key].dtype
             if len(shape) != 4 or shape[3] != 3 or dtype != np.uint8:
                 raise ForkError(
@@ -230,7 +255,11 @@ class RobomimicReader:
 
     def read_episode(self, demo: str) -> SourceEpisode:
         """Read and validate one demo; any problem is a ForkError naming the file, the demo and the key."""
-        group = self._data.get(demo)
+        with self._reading(demo, f"data/{demo}"):
+            return self._read_episode(demo)
+
+    def _read_episode(self, demo: str) -> SourceEpisode:
+        group = self._child(self._data, demo, demo, f"data/{demo}")
         if not isinstance(group, h5py.Group):
             raise ForkError("missing demo", file=self.path, episode=demo, key=f"data/{demo}")
         spec = self.spec
@@ -245,15 +274,17 @@ class RobomimicReader:
                 episode=demo,
                 key=spec.action_key,
             )
-        attrs = dict(group.attrs)  # one read of the demo's attributes
+        attrs = self._attrs(group, demo)  # one read of the demo's attributes
         num_samples = attrs.get("num_samples")
-        if num_samples is not None and int(num_samples) != length:
-            raise ForkError(
-                f"says {int(num_samples)} frames, actions have {length}",
-                file=self.path,
-                episode=demo,
-                key="attrs/num_samples",
-            )
+        if num_samples is not None:
+            num_samples = self._integer(num_samples, demo, "attrs/num_samples")
+            if num_samples != length:
+                raise ForkError(
+                    f"says {num_samples} frames, actions have {length}",
+                    file=self.path,
+                    episode=demo,
+                    key="attrs/num_samples",
+                )
 
         frames = {OBS_STATE: self._concat(group, demo, self.state_keys, length)}
         if self.env_keys:
@@ -263,8 +294,39 @@ class RobomimicReader:
         frames[ACTION] = actions
         rewards = self._scalar(group, demo, spec.reward_key, length)  # [T]
         frames[REWARD] = rewards
-        frames[DONE] = self._scalar(group, demo, spec.done_key, length) != 0  # [T] bool
+        frames[DONE] = self._scalar(group, demo, spec.done_key, length, float_feature=False) != 0  # [T] bool
         return SourceEpisode(demo=demo, frames=frames, record=self._record(group, attrs, demo, rewards))
+
+    def _child(self, group, key: str, demo: str | None, where: str):
+        """group[key], None when no such link; a link that does not open (corrupt header) is a ForkError."""
+        if group is None or not isinstance(group, h5py.Group):
+            return None
+        self._at = (demo, where)
+        try:
+            if key not in group:
+                return None
+            return group[key]
+        except _READ_ERRORS as err:
+            raise ForkError(f"cannot open (corrupt object header?): {type(err).__name__}: {err}",
+                            file=self.path, episode=demo, key=where) from err
+
+    def _attrs(self, group: h5py.Group, demo: str) -> dict:
+        attrs = {}
+        for name in group.attrs:
+            self._at = (demo, f"attrs/{name}")
+            try:
+                attrs[name] = group.attrs[name]
+            except _READ_ERRORS as err:
+                raise ForkError(f"cannot read attribute (corrupt file?): {type(err).__name__}: {err}",
+                                file=self.path, episode=demo, key=f"attrs/{name}") from err
+        return attrs
+
+    def _integer(self, raw, demo: str, key: str) -> int:
+        value = np.asarray(raw)
+        if value.ndim != 0 or value.dtype.kind not in "iu":
+            raise ForkError(f"expected an integer, found {raw!r} ({value.dtype})", file=self.path, episode=demo,
+                            key=key)
+        return int(value)
 
     def _record(self, group: h5py.Group, attrs: dict, demo: str, rewards: np.ndarray) -> dict:
         total = float(np.sum(rewards, dtype=np.float64))
@@ -287,6 +349,7 @@ class RobomimicReader:
                 episode=demo,
                 key="attrs/model_file",
             )
+        length = len(rewards)
         record = {
             "source_demo": demo,
             "success": bool(success),
@@ -294,7 +357,7 @@ class RobomimicReader:
             "masks": sorted(name for name, members in self.masks.items() if demo in members),
             "init_state": init_state.tolist(),
             "model_file": _text(model_file),
-            **self._ground_truth(attrs, demo),
+            **self._ground_truth(attrs, demo, length),
         }
         if record["role"] is None:
             record["role"] = "success" if success else "failure"
@@ -307,7 +370,7 @@ class RobomimicReader:
             )
         return record
 
-    def _ground_truth(self, attrs: dict, demo: str) -> dict:
+    def _ground_truth(self, attrs: dict, demo: str, length: int) -> dict:
         values = {}
         for field, attr in GROUND_TRUTH_ATTRS.items():
             raw = attrs.get(attr)
@@ -321,6 +384,12 @@ class RobomimicReader:
                         f"expected an integer, found {raw!r}", file=self.path, episode=demo, key=key
                     )
                 values[field] = int(value)
+                if field == "pair_id" and values[field] < 0:
+                    raise ForkError(f"pair id must be >= 0, found {values[field]}", file=self.path, episode=demo,
+                                    key=key)
+                if field in FORK_ATTRS and not (values[field] == -1 or 0 <= values[field] < length):
+                    raise ForkError(f"{values[field]} is outside the episode (frames 0..{length - 1}; -1 for "
+                                    "no fork)", file=self.path, episode=demo, key=key)
             else:
                 values[field] = _text(raw)
                 if field == "role" and values[field] not in ROLES:
@@ -335,15 +404,13 @@ class RobomimicReader:
     # -- arrays -------------------------------------------------------------------------------------------
 
     def _read(self, group: h5py.Group, demo: str, key: str, rows=()) -> np.ndarray:
-        try:
-            dataset = group[key]
-        except KeyError:
-            dataset = None
+        dataset = self._child(group, key, demo, key)
         if not isinstance(dataset, h5py.Dataset):
             raise ForkError("missing key", file=self.path, episode=demo, key=key)
+        self._at = (demo, key)
         try:
             return np.asarray(dataset[rows])
-        except (OSError, ValueError, IndexError) as err:
+        except _READ_ERRORS as err:
             raise ForkError(
                 f"cannot read (corrupt or truncated file?): {err}", file=self.path, episode=demo, key=key
             ) from err
@@ -351,6 +418,7 @@ class RobomimicReader:
     def _vector(self, group: h5py.Group, demo: str, key: str) -> np.ndarray:
         """A float32 [T, D] source key, checked for shape, columns and finite values."""
         values = self._read(group, demo, key)
+        self.warnings.check(self.path, demo, key, values)
         if values.ndim != 2 or values.shape[1] != self.columns[key.removeprefix("obs/")]:
             raise ForkError(
                 f"expected [T, {self.columns[key.removeprefix('obs/')]}], found shape {values.shape}",
@@ -374,7 +442,7 @@ class RobomimicReader:
             parts.append(part)
         return np.concatenate(parts, axis=1)  # [T, sum d]
 
-    def _scalar(self, group: h5py.Group, demo: str, key: str, length: int) -> np.ndarray:
+    def _scalar(self, group: h5py.Group, demo: str, key: str, length: int, float_feature: bool = True) -> np.ndarray:
         values = self._read(group, demo, key)
         if values.ndim == 2 and values.shape[1] == 1:
             values = values[:, 0]
@@ -384,6 +452,8 @@ class RobomimicReader:
             )
         if values.dtype.kind not in "biuf":
             raise ForkError(f"expected numbers, found {values.dtype}", file=self.path, episode=demo, key=key)
+        if float_feature:
+            self.warnings.check(self.path, demo, key, values)
         return _finite_float32(values, self.path, demo, key)  # [T]
 
     def _images(self, group: h5py.Group, demo: str, key: str, length: int) -> np.ndarray:
@@ -408,6 +478,21 @@ class RobomimicReader:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+class _ReadGuard:
+    def __init__(self, reader: RobomimicReader):
+        self._reader = reader
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, kind, err, tb):
+        if kind is None or not issubclass(kind, _READ_ERRORS) or isinstance(err, ForkError):
+            return False
+        demo, key = self._reader._at
+        raise ForkError(f"cannot read (corrupt file?): {kind.__name__}: {err}", file=self._reader.path,
+                        episode=demo, key=key) from err
 
 
 def pair_ids_by_init_state(
@@ -436,7 +521,7 @@ def pair_ids_by_init_state(
 def _finite_float32(values: np.ndarray, path: Path, demo: str, key: str) -> np.ndarray:
     if values.dtype.kind not in "biuf":
         raise ForkError(f"expected numbers, found {values.dtype}", file=path, episode=demo, key=key)
-    with np.errstate(over="ignore"):  # float64 beyond float32's range becomes inf, reported below
+    with np.errstate(over="ignore", invalid="ignore"):  # float64 beyond float32's range becomes inf, reported below
         values = values.astype(np.float32, copy=False)
     bad = ~np.isfinite(values)
     if bad.any():

@@ -5,7 +5,8 @@
      "episodes": [{"episode_index": int, "source_demo": str, "success": bool, "return": float,
                    "masks": [str], "init_state": [float], "model_file": str, "pair_id": int | null,
                    "role": "success" | "failure", "true_fork": int | null, "failure_mode": str | null,
-                   "command_fork": int | null (optional: sidecars from before it existed lack it)}, ...]}
+                   "command_fork": int | null (optional: sidecars from before it existed lack it)}, ...],
+     "warnings": [str] (optional: the converter's one-line warnings, dtype casts and implausible values)}
 
 Episodes are listed in episode_index order, 0..N-1, one per dataset episode.
 """
@@ -90,6 +91,9 @@ def validate_sidecar(sidecar: dict, *, where: Path | str = SIDECAR_PATH) -> None
         raise ForkError("missing or empty list", file=where, key="episodes")
     for position, episode in enumerate(episodes):
         _validate_episode(episode, position, where)
+    warnings = sidecar.get("warnings", [])
+    if not isinstance(warnings, list) or not all(isinstance(w, str) for w in warnings):
+        raise ForkError("expected a list of strings", file=where, key="warnings")
 
 
 def file_sha256(path: Path, chunk_bytes: int = 1 << 20) -> str:
