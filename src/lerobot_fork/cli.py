@@ -9,7 +9,7 @@ import pkgutil
 import sys
 
 from lerobot_fork import __version__, commands
-from lerobot_fork.errors import ForkError
+from lerobot_fork.errors import ForkError, os_error_message
 
 
 def _command_modules():
@@ -34,12 +34,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run one subcommand. Bad input (ForkError) and I/O failures (OSError: disk full, read-only, no
+    permission, a file in the way) end in one line `lerobot-fork <cmd>: error: ...` and exit code 2."""
     args = build_parser().parse_args(argv)
     try:
         return int(args._run(args) or 0)
     except ForkError as err:
-        print(f"lerobot-fork {args.command}: error: {err}", file=sys.stderr)
-        return 2
+        message = str(err)
+    except OSError as err:
+        message = os_error_message(err)
+    print(f"lerobot-fork {args.command}: error: {' '.join(message.split())}", file=sys.stderr)
+    return 2
 
 
 if __name__ == "__main__":

@@ -65,7 +65,9 @@ def test_output_equals_lerobots_add_frame_loop(tmp_path, with_image):
             expected, found = pq.ParquetFile(reference / name), pq.ParquetFile(fast / name)
             assert found.read().equals(expected.read()), name
             assert found.metadata.num_row_groups == expected.metadata.num_row_groups, name
-        else:  # info.json, stats.json: lerobot's own serialisation of the same numbers
+        elif name.name == "stats.json":  # the same numbers; lerobot's key order follows the hash seed, ours is fixed
+            assert json.loads((fast / name).read_text()) == json.loads((reference / name).read_text())
+        else:  # info.json: lerobot's own serialisation
             assert (fast / name).read_text() == (reference / name).read_text(), name
 
 
@@ -178,3 +180,45 @@ def test_staged_directory_moves_into_place_only_on_success(tmp_path):
         assert not (tmp_path / "out").exists()
     assert (tmp_path / "out" / "a.txt").read_text() == "a"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+
+
+def test_staging_folders_of_killed_runs_are_removed_by_the_next_run(tmp_path, capsys):
+    import os
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "out"
+    killed = subprocess.run([sys.executable, "-c", (
+        "import os, pathlib, signal\n"
+        "from lerobot_fork.datasets.lerobot_writer import staged_directory\n"
+        f"with staged_directory(pathlib.Path({str(out)!r})) as staging:\n"
+        "    staging.mkdir(); (staging / 'half_written.parquet').write_bytes(b'PAR1')\n"
+        "    os.kill(os.getpid(), signal.SIGKILL)\n")], check=False)
+    assert killed.returncode == -9
+    stale = [p for p in tmp_path.iterdir() if p.name.startswith(".out.partial-")]
+    assert len(stale) == 1 and (stale[0] / "out" / "half_written.parquet").is_file()  # what kill -9 leaves
+
+    keep = {  # look-alikes that are not a killed run of ours: left alone
+        "not tempfile's pattern": tmp_path / ".out.partial-mine",
+        "another output's": tmp_path / ".other.partial-abcd1234",
+        "a live run's": tmp_path / ".out.partial-live_run",
+        "newer than this run": tmp_path / ".out.partial-future00",
+    }
+    for folder in keep.values():
+        folder.mkdir()
+    (keep["a live run's"] / ".lerobot_fork_owner").write_text(f"{os.getppid()} {__import__('socket').gethostname()}")
+    (tmp_path / ".out.partial-file0000").write_text("a file, not a staging folder")
+    past = time.time() - 60
+    for folder in [*stale, *keep.values()]:
+        os.utime(folder, (past, past))
+    os.utime(keep["newer than this run"], (time.time() + 3600,) * 2)
+
+    write_lerobot_dataset(out, "local/x", 20, make_features(False), make_episodes(2, False))
+    assert not stale[0].exists() and (out / "meta" / "info.json").is_file()
+    assert all(folder.is_dir() for folder in keep.values()) and (tmp_path / ".out.partial-file0000").is_file()
+    err = capsys.readouterr().err
+    assert f"removed staging folder {stale[0]} of an earlier run that was killed" in err
+    live = keep["a live run's"]
+    assert f"left staging folder {live} in place" in err
+    assert err.count("staging folder") == 2

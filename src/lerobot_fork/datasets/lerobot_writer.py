@@ -19,8 +19,12 @@ from __future__ import annotations
 import contextlib
 import io
 import os
+import re
 import shutil
+import socket
+import sys
 import tempfile
+import time
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 
@@ -43,7 +47,7 @@ from lerobot.utils.utils import flatten_dict
 from tqdm import tqdm
 
 from lerobot_fork.datasets.fast_stats import numeric_episode_stats
-from lerobot_fork.errors import ForkError
+from lerobot_fork.errors import ForkError, io_error
 
 EpisodeArrays = Mapping[str, "np.ndarray | str"]  # {feature key: [T, ...]} plus "task": str
 
@@ -127,23 +131,37 @@ def write_with_add_frame(
     return Path(root)
 
 
+STAGING_OWNER = ".lerobot_fork_owner"  # in each staging folder: "<pid> <host>" of the run writing it
+
+
 @contextlib.contextmanager
 def staged_directory(root: Path, *, overwrite: bool = False) -> Iterator[Path]:
-    """Yield a not-yet-existing path in a hidden folder next to `root`; on success move it to `root`.
+    """Yield a not-yet-existing path in a hidden folder `.<name>.partial-XXXXXXXX` next to `root`; on success
+    move it to `root`.
 
     An existing `root` is refused unless `overwrite`, and then only if it is empty or a LeRobot dataset
     (has meta/info.json). On any exception (KeyboardInterrupt included) the staging folder is removed
-    and `root` is left as it was.
+    and `root` is left as it was. A run killed outright (kill -9, power loss) cannot clean up: the next run
+    for the same `root` removes such leftovers (`remove_stale_staging`) and says so on stderr.
+    I/O failures (disk full, read-only file system, no permission, a file in the way) are ForkErrors naming
+    the path (errors.io_error).
     """
     root = Path(root).absolute()
+    started = time.time()
     if root.exists() or root.is_symlink():
         if not overwrite:
             raise ForkError("output exists; pass overwrite to replace it", file=root)
         if not (root.is_dir() and (not any(root.iterdir()) or (root / "meta" / "info.json").is_file())):
             raise ForkError("refusing to overwrite: not an empty folder or a LeRobot dataset", file=root)
-    root.parent.mkdir(parents=True, exist_ok=True)
-    holder = Path(tempfile.mkdtemp(prefix=f".{root.name}.partial-", dir=root.parent))
     try:
+        root.parent.mkdir(parents=True, exist_ok=True)
+        for line in remove_stale_staging(root, before=started):
+            print(line, file=sys.stderr)
+        holder = Path(tempfile.mkdtemp(prefix=f".{root.name}.partial-", dir=root.parent))
+    except OSError as err:  # the folder the output goes in (not tempfile's candidate name)
+        raise io_error(err, root.parent, name_path=True) from err
+    try:
+        (holder / STAGING_OWNER).write_text(f"{os.getpid()} {socket.gethostname()}\n")
         staging = holder / root.name
         yield staging
         if not staging.is_dir():
@@ -151,8 +169,59 @@ def staged_directory(root: Path, *, overwrite: bool = False) -> Iterator[Path]:
         if root.exists():
             os.replace(root, holder / "replaced")
         os.replace(staging, root)
+    except OSError as err:
+        raise io_error(err, root) from err
     finally:
         shutil.rmtree(holder, ignore_errors=True)
+
+
+def remove_stale_staging(root: Path, *, before: float) -> list[str]:
+    """Remove the staging folders of earlier runs for `root` that were killed: folders next to `root` named
+    exactly `.<name>.partial-XXXXXXXX` (tempfile's 8 characters), last changed before `before` (a time stamp),
+    whose owner file names a process of this host that no longer runs (or that have no owner file). Nothing
+    else is touched. Returns one line per folder removed or left (owner still running, cannot remove)."""
+    root = Path(root).absolute()
+    pattern = re.compile(re.escape(f".{root.name}.partial-") + r"[a-z0-9_]{8}")
+    lines = []
+    try:
+        candidates = sorted(p for p in root.parent.iterdir() if pattern.fullmatch(p.name))
+    except OSError:
+        return lines
+    for folder in candidates:
+        try:
+            if folder.is_symlink() or not folder.is_dir() or folder.stat().st_mtime >= before:
+                continue
+            owner = _staging_owner(folder)
+        except OSError:
+            continue
+        if owner is not None:
+            lines.append(f"left staging folder {folder} in place: its run (pid {owner}) may still be running; "
+                         "remove it by hand if not")
+            continue
+        shutil.rmtree(folder, ignore_errors=True)
+        lines.append(f"removed staging folder {folder} of an earlier run that was killed" if not folder.exists()
+                     else f"could not remove the stale staging folder {folder}: remove it by hand")
+    return lines
+
+
+def _staging_owner(folder: Path) -> int | None:
+    """The pid of the live process of this host that owns `folder`, else None."""
+    try:
+        pid_text, host = (folder / STAGING_OWNER).read_text().split()
+        pid = int(pid_text)
+    except (OSError, ValueError):
+        return None
+    if host != socket.gethostname():
+        return pid  # another machine's run (a shared file system): cannot tell, leave it
+    if pid == os.getpid():
+        return None
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return None
+    except PermissionError:
+        return pid  # alive, someone else's
+    return pid
 
 
 def encode_png(image: np.ndarray) -> bytes:
@@ -239,7 +308,19 @@ def _write_episodes(
     meta.info.total_tasks = len(meta.tasks)
     meta.info.splits = {"train": f"0:{meta.info.total_episodes}"}
     write_info(meta.info, root)
-    write_stats(dataset_stats, root)
+    write_stats(_ordered_stats(dataset_stats, all_features, stats), root)
+
+
+def _ordered_stats(stats: dict, features: dict, example: dict) -> dict:
+    """`stats` with a fixed key order: lerobot's aggregate_stats keys its result by a set of strings, whose order
+    follows the hash seed (PYTHONHASHSEED), so stats.json changed byte order from run to run. Features go in
+    info.json's order, each feature's statistics in the order compute_episode_stats gives them (`example`, one
+    episode's stats); anything else after, sorted."""
+    def ordered(keys, preferred):
+        return [k for k in preferred if k in keys] + sorted(k for k in keys if k not in preferred)
+
+    return {key: {name: stats[key][name] for name in ordered(stats[key], list(example.get(key, ())))}
+            for key in ordered(stats, list(features))}
 
 
 class _EpisodeMetaFiles:

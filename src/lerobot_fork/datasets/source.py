@@ -84,11 +84,74 @@ def open_source_dataset(repo_id: str, root: str | Path | None = None, *, progres
         raise ForkError(f"dataset {repo_id!r} is neither in lerobot's local folder nor in its hub cache, and the hub "
                         f"is offline (HF_HUB_OFFLINE); pass --root DIR or download it first",
                         file=Path(HF_LEROBOT_HOME) / repo_id)
+    if folder is not None and hub_offline():  # online, lerobot fetches what is missing; offline, name it here
+        check_dataset_files(folder, read=False)
     try:
         dataset = LeRobotDataset(repo_id, root=folder, video_backend=video_backend())
-    except Exception as err:  # noqa: BLE001 - any load or download failure is bad input named by its folder
+    except Exception as err:  # noqa: BLE001 - any load or download failure is bad input named by its file
+        if folder is not None:
+            check_dataset_files(folder, read=True)  # raises naming the damaged file, where one is
         raise ForkError(f"cannot load the LeRobot dataset {repo_id!r} ({type(err).__name__}: {err})",
                         file=folder or Path(HF_LEROBOT_HOME) / repo_id) from None
     if dataset.meta.video_keys and progress:
         say_video_backend()
     return dataset
+
+
+def check_dataset_files(root: Path, *, read: bool = True) -> None:
+    """Raise a ForkError naming the first missing or unreadable file of the LeRobotDataset v3 at `root`:
+    meta/info.json, meta/stats.json, meta/tasks.parquet, meta/episodes/*, and the data and video files the
+    episodes point to. `read=False` only checks that they exist and that the metadata parses (cheap, before
+    loading); `read=True` also reads every parquet file whole (after a load failed, to name the culprit)."""
+    import json
+
+    import pyarrow.parquet as pq
+
+    root = Path(root)
+
+    def parquet(path: Path, whole: bool):
+        if not path.is_file():
+            raise ForkError("file of the LeRobot dataset is missing (deleted or not downloaded?)", file=path)
+        try:
+            return pq.read_table(path) if whole else pq.read_metadata(path)
+        except Exception as err:  # noqa: BLE001 - pyarrow's errors for a damaged file vary
+            raise ForkError(f"damaged parquet file of the LeRobot dataset ({type(err).__name__}: "
+                            f"{' '.join(str(err).split())[:200]})", file=path) from None
+
+    info_path = root / "meta" / "info.json"
+    try:
+        info = json.loads(info_path.read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as err:
+        raise ForkError(f"cannot read the dataset's info.json ({type(err).__name__}: {err})", file=info_path) \
+            from None
+    if not isinstance(info, dict):
+        raise ForkError("the dataset's info.json is not a JSON object", file=info_path)
+    stats_path = root / "meta" / "stats.json"
+    if stats_path.exists():
+        try:
+            json.loads(stats_path.read_text())
+        except (OSError, UnicodeDecodeError, ValueError) as err:
+            raise ForkError(f"cannot read the dataset's stats.json ({type(err).__name__}: {err})",
+                            file=stats_path) from None
+    parquet(root / "meta" / "tasks.parquet", whole=True)
+    episode_files = sorted((root / "meta" / "episodes").glob("*/*.parquet"))
+    if not episode_files:
+        raise ForkError("no episode metadata (meta/episodes/chunk-*/file-*.parquet)", file=root / "meta" / "episodes")
+    episodes = [parquet(path, whole=True) for path in episode_files]
+    needed = set()
+    for table in episodes:
+        columns = table.column_names
+        if "data/chunk_index" in columns and "data_path" in info:
+            for chunk, file in zip(table["data/chunk_index"].to_pylist(), table["data/file_index"].to_pylist()):
+                needed.add((root / info["data_path"].format(chunk_index=chunk, file_index=file), True))
+        for key, ft in (info.get("features") or {}).items():
+            if ft.get("dtype") == "video" and f"videos/{key}/chunk_index" in columns and "video_path" in info:
+                for chunk, file in zip(table[f"videos/{key}/chunk_index"].to_pylist(),
+                                       table[f"videos/{key}/file_index"].to_pylist()):
+                    needed.add((root / info["video_path"].format(video_key=key, chunk_index=chunk,
+                                                                  file_index=file), False))
+    for path, is_parquet in sorted(needed):
+        if is_parquet:
+            parquet(path, whole=read)
+        elif not path.is_file():
+            raise ForkError("video file of the LeRobot dataset is missing (deleted or not downloaded?)", file=path)

@@ -1,0 +1,55 @@
+"""A damaged or incomplete input LeRobotDataset is one error line naming the damaged file (not the folder, not an
+offline hub lookup)."""
+
+import shutil
+
+import pytest
+
+from lerobot_fork.cli import main as cli_main
+from lerobot_fork.testing import write_plain_lerobot_dataset
+
+DATA = "data/chunk-000/file-000.parquet"
+EPISODES = "meta/episodes/chunk-000/file-000.parquet"
+
+
+@pytest.fixture(scope="module")
+def plain(tmp_path_factory):
+    root = tmp_path_factory.mktemp("plain") / "ds"
+    write_plain_lerobot_dataset(root, "me/plain", pairs=3)
+    return root
+
+
+def _zero_middle(path):
+    blob = bytearray(path.read_bytes())
+    blob[len(blob) // 2: len(blob) // 2 + 64] = bytes(64)
+    path.write_bytes(bytes(blob))
+
+
+DAMAGE = {  # what happens -> (file named, words)
+    "data parquet deleted": (DATA, lambda p: p.unlink(), "missing"),
+    "data parquet corrupt": (DATA, _zero_middle, "damaged parquet"),
+    "data parquet truncated": (DATA, lambda p: p.write_bytes(p.read_bytes()[:400]), "damaged parquet"),
+    "episodes parquet corrupt": (EPISODES, _zero_middle, "damaged parquet"),
+    "episodes parquet deleted": ("meta/episodes", lambda p: (p / "chunk-000" / "file-000.parquet").unlink(),
+                                 "no episode metadata"),
+    "tasks parquet corrupt": ("meta/tasks.parquet", _zero_middle, "damaged parquet"),
+    "info.json not JSON": ("meta/info.json", lambda p: p.write_text("{\"codebase_version\": "), "info.json"),
+    "stats.json not JSON": ("meta/stats.json", lambda p: p.write_text("[1,"), "stats.json"),
+}
+
+
+@pytest.mark.parametrize("case", list(DAMAGE))
+def test_damaged_dataset_names_the_file(plain, tmp_path, capsys, monkeypatch, case):
+    monkeypatch.setenv("HF_HUB_OFFLINE", "1")
+    relative, damage, words = DAMAGE[case]
+    root = tmp_path / "ds"
+    shutil.copytree(plain, root)
+    damage(root / relative)
+    out = tmp_path / "out"
+    code = cli_main(["curate", "--repo-id", "me/plain", "--root", str(root), "--output-repo-id", "me/o",
+                     "--output-root", str(out), "--no-report"])
+    assert code == 2
+    lines = [line for line in capsys.readouterr().err.splitlines() if line.startswith("lerobot-fork curate: error:")]
+    assert len(lines) == 1 and f"file {root / relative}:" in lines[0] and words in lines[0], lines
+    assert "OfflineModeIsEnabled" not in lines[0] and not out.exists()
+    assert [p for p in tmp_path.iterdir() if p.name.startswith(".out")] == []
