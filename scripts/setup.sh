@@ -30,5 +30,16 @@ if [ ! -x .venv/bin/python ]; then
 fi
 .venv/bin/python -m pip install -q --upgrade pip
 echo "[setup] installing lerobot-fork and its dependencies (first time: a few minutes)" >&2
-.venv/bin/python -m pip install -q -e '.[dev]'
+.venv/bin/python -m pip install -q -e '.[dev,robomimic]'
+# robomimic for the export tests: its own pins conflict with lerobot's (pyproject.toml, extra "robomimic"), so the
+# package alone, without dependencies. Where it cannot be installed, say why in a file the tests read (they skip
+# with that reason) instead of failing the whole setup; a later setup tries again.
+rm -f .venv/.robomimic-unavailable
+if ! log=$(.venv/bin/python -m pip install -q --no-deps praxis-robomimic==0.5.0 2>&1) \
+   || ! .venv/bin/python -c 'import robomimic.utils.dataset' >/dev/null 2>&1; then
+  echo "[setup] warning: praxis-robomimic 0.5.0 could not be installed; the robomimic tests will be skipped" >&2
+  printf 'pip install --no-deps praxis-robomimic==0.5.0 or its import failed: %s\n' "$(echo "$log" | tail -n 3 | tr '\n' ' ')" \
+    > .venv/.robomimic-unavailable
+  exit 0  # no stamp: the next setup tries again
+fi
 echo "$want" > "$stamp"

@@ -134,7 +134,7 @@ def test_train_pairs_hold_out_the_rest(planted_dataset, tmp_path):
 def test_cli_curate_and_robomimic_format(planted_dataset, tmp_path, capsys):
     import h5py
 
-    hdf5, root, repo = planted_dataset(3)
+    _, root, repo = planted_dataset(3)
     out = tmp_path / "out"
     rc = cli_main(["curate", "--repo-id", repo, "--root", str(root), "--output-repo-id", "local/o",
                    "--output-root", str(out), "--format", "robomimic", "--no-report"])
@@ -144,7 +144,8 @@ def test_cli_curate_and_robomimic_format(planted_dataset, tmp_path, capsys):
         cop = [n.decode() for n in f["mask/cop_prefix"][:]]
         assert len(cop) == 6 and "bc_success" in f["mask"] and "late+16" in f["mask"]
         for r in table[table.role == "failure"].itertuples():
-            name = next(n for n in cop if n.split("_k")[0] == f"demo_{r.episode_index}")
+            source = lambda n: f[f"data/{n}"].attrs.get("lerobot_fork_source_demo", n)
+            name = next(n for n in cop if source(n) == f"demo_{r.episode_index}")
             assert f[f"data/{name}/actions"].shape[0] == r.keep_len
     rc = cli_main(["curate", "--repo-id", repo, "--root", str(root), "--output-repo-id", "local/o",
                    "--output-root", str(out)])

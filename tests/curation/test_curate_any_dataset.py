@@ -143,8 +143,9 @@ def test_cli_errors_are_one_line(state_only, tmp_path, capsys):
     base = ["curate", "--repo-id", REPO, "--root", str(root), "--output-repo-id", "local/o"]
     assert cli_main([*base, "--output-root", str(tmp_path / "o1"), "--success-from", "next.reward"]) != 0
     assert "--success-from next.reward: that source does not exist" in capsys.readouterr().err
-    assert cli_main([*base, "--output-root", str(tmp_path / "o2"), "--rule", "late+abc"]) != 0
-    assert "unknown rule 'late+abc'" in capsys.readouterr().err
+    with pytest.raises(SystemExit):  # refused by argparse, before the dataset is read
+        cli_main([*base, "--output-root", str(tmp_path / "o2"), "--rule", "late+abc"])
+    assert "argument --rule: unknown rule 'late+abc'" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         cli_main([*base, "--output-root", str(tmp_path / "o3"), "--chunk", "0"])
     assert not any(p.name.startswith(("o1", "o2", "o3", ".o")) for p in tmp_path.iterdir())

@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from lerobot_fork.core.config import PRESETS
-from lerobot_fork.core.rules import RULES
+from lerobot_fork.core.rules import RULES, canonical_rule
 from lerobot_fork.curation.pairs import PAIRINGS
 
 NAME = "curate"
@@ -22,7 +23,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--root", type=Path, default=None, help="local root of the input LeRobotDataset (optional)")
     p.add_argument("--output-repo-id", required=True)
     p.add_argument("--output-root", type=Path, required=True, help="folder for the curated dataset and report")
-    p.add_argument("--rule", default="cop_prefix", help=f"curation rule: {', '.join(RULES)} or late+K")
+    p.add_argument("--rule", type=_rule, default="cop_prefix",
+                   help=f"curation rule: {', '.join(RULES)} or late+K (K an integer >= 0)")
     p.add_argument("--preset", default="paper", choices=sorted(PRESETS), help="fork-miner preset")
     p.add_argument("--align", choices=["time", "dtw"], default=None, help="override the preset's alignment")
     p.add_argument("--chunk", type=_positive, default=None,
@@ -61,10 +63,22 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="mine on the raw quaternion columns (default: the quaternion blocks made sign-continuous)")
     p.add_argument("--format", choices=["lerobot", "robomimic"], default="lerobot",
                    help="robomimic: also write a truncated HDF5 copy with one filter key per rule")
+    p.add_argument("--no-source-check", action="store_true",
+                   help="--format robomimic: export even if the source HDF5 no longer has the sha256 recorded at "
+                        "conversion (the export may then differ from the LeRobot dataset)")
     p.add_argument("--push-to-hub", action="store_true",
                    help="push the curated dataset as --output-repo-id with lerobot's push_to_hub")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output")
     p.add_argument("--no-report", action="store_true", help="skip the plots")
+
+
+def _rule(text: str) -> str:
+    from lerobot_fork.errors import ForkError
+
+    try:
+        return canonical_rule(text)
+    except ForkError as err:
+        raise argparse.ArgumentTypeError(str(err).removeprefix("key rule: ")) from None
 
 
 def _positive(text: str) -> int:
@@ -100,8 +114,10 @@ def run(args) -> int:
     rules = ROBOMIMIC_RULES if args.format == "robomimic" else None
     result = curate(args.repo_id, args.root, args.output_repo_id, args.output_root, config,
                     overwrite=args.overwrite, report=not args.no_report, robomimic_rules=rules,
-                    push_to_hub=args.push_to_hub)
+                    push_to_hub=args.push_to_hub, source_check=not args.no_source_check)
     s = result.summary
+    for line in s.get("warnings", []):
+        print(f"warning: {line}", file=sys.stderr)
     print(f"curated {s['pairs']} pairs ({s['pairing']}), rule {s['rule']}: {s['episodes_out']} episodes, "
           f"{s['frames_out']} frames; kept fraction of failed transitions "
           f"{s['kept_fraction_of_failed']:.3f}; median fork time {s['median_fork_time']:.3f}")

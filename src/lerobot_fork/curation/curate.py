@@ -17,7 +17,7 @@ from __future__ import annotations
 import json
 import os
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -85,12 +85,15 @@ class CurateResult:
 
 def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Path,
            config: CurateConfig = CurateConfig(), *, overwrite: bool = False, report: bool = True,
-           progress: bool = True, robomimic_rules: tuple | None = None, push_to_hub: bool = False) -> CurateResult:
+           progress: bool = True, robomimic_rules: tuple | None = None, push_to_hub: bool = False,
+           source_check: bool = True) -> CurateResult:
     """Curate the LeRobotDataset `repo_id` (at `root`, or in lerobot's cache when root is None) into
     `output_root` (see module doc). The input is only read. robomimic_rules: also write
     `output_root/robomimic/curated.hdf5`, a copy of the source HDF5 with one filter key per rule (see
-    robomimic_export; needs a dataset made by `lerobot-fork convert`). push_to_hub: push the curated dataset
-    with lerobot's own `LeRobotDataset.push_to_hub` once it is complete."""
+    robomimic_export; needs a dataset made by `lerobot-fork convert`); the source HDF5 must still have the
+    sha256 the sidecar recorded, unless not `source_check`. push_to_hub: push the curated dataset with lerobot's
+    own `LeRobotDataset.push_to_hub` once it is complete. Warnings (dtype casts, implausible values, the
+    converter's) are one line each in summary["warnings"], the report and meta/lerobot_fork_curation.json."""
 
     from lerobot_fork.curation.labels import episode_labels
     from lerobot_fork.curation.roles import column_roles
@@ -102,7 +105,7 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
     if config.on_bad_pair not in ("error", "skip"):
         raise ForkError(f"on_bad_pair must be 'error' or 'skip', got {config.on_bad_pair!r}")
     miner = config.miner()
-    _check_rule(config.rule)
+    config = replace(config, rule=_check_rule(config.rule))
     dataset = open_source_dataset(repo_id, root, progress=progress)
     root, output_root = Path(dataset.root), Path(output_root)
     if output_root.resolve() == root.resolve() or output_root.resolve().is_relative_to(root.resolve()):
@@ -114,6 +117,15 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
     if robomimic_rules and sidecar is None:
         raise ForkError("--format robomimic needs the source HDF5 named by a `lerobot-fork convert` sidecar",
                         file=root / SIDECAR_PATH)
+    warnings = list(sidecar.get("warnings", [])) if sidecar is not None else []
+    if robomimic_rules:
+        from lerobot_fork.curation.robomimic_export import check_source
+
+        if source_check:
+            check_source(Path(sidecar["source"]["file"]), sidecar["source"]["sha256"], sidecar=root / SIDECAR_PATH)
+        else:
+            warnings.append(f"file {sidecar['source']['file']}: not checked against the sha256 the sidecar "
+                            "recorded (--no-source-check); the robomimic export may differ from the LeRobot dataset")
     episodes = list(range(dataset.meta.total_episodes))
     lengths = np.asarray(dataset.meta.episodes["length"], np.int64)
     quats, quat_source = _adapter_quaternions(dataset, sidecar, config)
@@ -124,6 +136,10 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
     state = episode_columns(dataset, episodes, roles.state_keys)  # {ep: [T, D]}
     act = episode_columns(dataset, episodes, roles.action_keys)  # {ep: [T, A]}
     records = episode_records(labels, state, sidecar)
+    if sidecar is not None:
+        _check_ground_truth(records, lengths, root / SIDECAR_PATH)
+    warnings += _value_warnings(dataset, root, state, roles.state_keys) + _value_warnings(dataset, root, act,
+                                                                                          roles.action_keys)
     where = labels.source if sidecar is None or labels.source != "sidecar" else root / SIDECAR_PATH
     ep_pairs = pair_episodes(records, file=where, max_distance=config.max_pair_distance, mode=config.pairing)
     obs = _mining_observations(dataset, state, roles, config, progress)
@@ -160,7 +176,8 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
                            skipped, rule=config.rule, config_hash=miner.hash())
     table = to_frame(rows)
     summary = _summary(table, ep_pairs, skipped, miner, config, repo_id, root)
-    summary.update(labels=labels.as_report(), pairing_detail=ep_pairs.as_report(), roles=roles.as_report())
+    summary.update(labels=labels.as_report(), pairing_detail=ep_pairs.as_report(), roles=roles.as_report(),
+                   warnings=warnings)
     if table["multiplicity"].sum() == 0:
         raise ForkError(f"rule {config.rule!r} keeps no episode", file=root)
 
@@ -192,7 +209,7 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
         _write_json(staging / CURATION_PATH, {"format": CURATION_FORMAT, **curation_record,
                                               "miner": miner.to_dict(), "labels": labels.as_report(),
                                               "pairing": ep_pairs.as_report(), "roles": roles.as_report(),
-                                              "episodes": out_episodes})
+                                              "warnings": warnings, "episodes": out_episodes})
         write_roles_file(staging, quaternion_columns=roles.refs(roles.quaternion_starts, "state"),
                          discrete_action_columns=roles.refs(roles.discrete_action_columns, "action"))
         write_table(table, staging / "meta", TABLE_NAME)
@@ -257,6 +274,43 @@ def episode_records(labels, state: dict, sidecar: dict | None) -> list[dict]:
     return records
 
 
+def _check_ground_truth(records: list[dict], lengths, where: Path) -> None:
+    """The sidecar's ground truth must lie in its episode: a fork -1 (none) or a frame, a pair id >= 0."""
+    for rec in records:
+        ep = rec["episode_index"]
+        for key in ("true_fork", "command_fork"):
+            value = rec.get(key)
+            if value is not None and not (value == -1 or 0 <= value < int(lengths[ep])):
+                raise ForkError(f"{value} is outside the episode (frames 0..{int(lengths[ep]) - 1}; -1 for no fork)",
+                                file=where, episode=ep, key=key)
+        if rec.get("pair_id") is not None and rec["pair_id"] < 0:
+            raise ForkError(f"pair id must be >= 0, found {rec['pair_id']}", file=where, episode=ep, key="pair_id")
+
+
+def _value_warnings(dataset, root: Path, arrays: dict, keys) -> list[str]:
+    """Warnings for the mined features of a LeRobotDataset: stored in a narrow dtype, or beyond the plausible
+    range (datasets.plausibility); NaN or inf is an error naming the episode and feature."""
+    from lerobot_fork.datasets.plausibility import Warnings
+
+    found = Warnings()
+    widths = [int(np.prod(dataset.meta.features[k]["shape"])) for k in keys]
+    where = root / "data"
+    for key in keys:
+        dtype = dataset.meta.features[key]["dtype"]
+        if dtype not in ("float32", "float64"):
+            found.add("dtype", f"float feature stored as {dtype}, cast to float64 for mining", file=where, key=key)
+    for ep, values in arrays.items():  # [T, sum widths]
+        start = 0
+        for key, width in zip(keys, widths):
+            part = values[:, start:start + width]
+            start += width
+            if not np.all(np.isfinite(part)):
+                frame = int(np.argwhere(~np.isfinite(part))[0][0])
+                raise ForkError(f"NaN/inf values, first at frame {frame}", file=where, episode=ep, key=key)
+            found.check(where, ep, key, part)  # [T, width] float64: the range
+    return found.lines()
+
+
 def _labelled(rec: dict) -> dict:
     return {k: rec[k] for k in ("success", "role", "pair_id")}
 
@@ -287,13 +341,11 @@ def _mining_observations(dataset, state: dict, roles, config, progress) -> dict:
     return state
 
 
-def _check_rule(rule: str) -> None:
-    from lerobot_fork.core.rules import RULES
+def _check_rule(rule: str) -> str:
+    """The rule's canonical name; an unknown rule or a late+K whose K is not an integer >= 0 is a ForkError."""
+    from lerobot_fork.core.rules import canonical_rule
 
-    if rule in RULES or (rule.startswith("late+") and rule[5:].isdigit()):
-        return
-    raise ForkError(f"unknown rule {rule!r}; known: {', '.join(RULES)} or late+K (K a non-negative integer)",
-                    key="rule")
+    return canonical_rule(rule)
 
 
 def _write_json(path: Path, obj) -> None:

@@ -56,6 +56,8 @@ def _markdown(summary: dict, forks) -> str:
         lines += ["", "## Unpaired or skipped"]
         lines += [f"- episode {u['episode']} ({u['role']}): {u['reason']}" for u in summary["unpaired"]]
         lines += [f"- pair {s['pair_id']}: {s['reason']}" for s in summary["skipped_pairs"]]
+    if summary.get("warnings"):
+        lines += ["", "## Warnings", ""] + [f"- {w}" for w in summary["warnings"]]
     lines += ["", "## Forks", "", forks.to_markdown(index=False) if hasattr(forks, "to_markdown") and _has_tabulate()
               else forks.to_csv(index=False)]
     return "\n".join(lines) + "\n"
