@@ -1,7 +1,8 @@
 """Per demonstrator family and failure mode: generation speed, redraws and length distributions of generated
 paired Can files (read from the files themselves: their generator attributes and demo lengths).
 
-    .venv/bin/python scripts/family_stats.py outputs/gen/operator_mixed_s20.hdf5 outputs/gen/scripted_mixed_s2.hdf5 \
+    .venv/bin/python scripts/family_stats.py outputs/gen/operator_mixed_s23.hdf5 outputs/gen/scripted_mixed_s2.hdf5 \
+        outputs/gen/operator_speed20.hdf5 outputs/gen/scripted_speed20.hdf5 \
         > docs/results/families.md
 """
 

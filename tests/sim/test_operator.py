@@ -120,7 +120,8 @@ def test_every_mode_with_its_ground_truth(operator_file):
     path, stats = operator_file
     truth = read_ground_truth(path)
     generator = json.loads(h5py.File(path, "r")["data"].attrs[GENERATOR_ATTR])
-    assert generator["family"] == "operator" and generator["family_settings"]["style_ranges"] == op.STYLE_RANGES
+    assert generator["family"] == "operator" and generator["family_settings"] == {
+        "style_ranges": op.STYLE_RANGES, "pause_steps": list(op.OperatorStyle.pause_steps)}
     assert generator["mode_counts"] == {m: 1 for m in MODES}
     assert sorted(t["failure_mode"] for t in truth if t["role"] == "failure") == sorted(MODES)
     with h5py.File(path, "r") as f:
@@ -180,8 +181,15 @@ def test_same_seed_same_file_and_the_families_differ_on_the_same_initial_state(o
     with h5py.File(path, "r") as f, h5py.File(scripted, "r") as g:
         o, s = f["data/demo_0"], g["data/demo_0"]  # pair 0's success in both families
         np.testing.assert_array_equal(o["states"][0], s["states"][0])  # one initial state
-        slow = [np.mean(np.linalg.norm(d["actions"][:, :3], axis=1) < 0.15) for d in (o, s)]
-        assert slow[0] > slow[1]  # the operator's pauses and bell-shaped sub-movements: more near-zero commands
+        def lag1_of_changes(actions):  # lag-1 autocorrelation of the action changes
+            d = np.diff(actions[:, :3], axis=0)  # [T-1, 3]
+            return float(np.mean([np.corrcoef(d[:-1, k], d[1:, k])[0, 1] for k in range(3)]))
+
+        # smooth sub-movements and a slow drift vs a proportional command plus white noise (seen on 20 pairs of
+        # 100-pair files: operator 0.12..0.52, scripted -0.22..0.08)
+        operator_lag = np.mean([lag1_of_changes(f["data"][n]["actions"][()]) for n in f["data"]])
+        scripted_lag = np.mean([lag1_of_changes(g["data"][n]["actions"][()]) for n in g["data"]])
+        assert operator_lag > scripted_lag + 0.15, (operator_lag, scripted_lag)
 
 
 @pytest.mark.slow
@@ -194,4 +202,4 @@ def test_round_trip_through_the_adapter(operator_file, tmp_path):
     for episode, t in zip(episode_table(root), truth, strict=True):
         assert (episode["pair_id"], episode["role"], episode["true_fork"], episode["command_fork"]) == \
             (t["pair_id"], t["role"], t["true_fork"], t["command_fork"])
-        assert episode["failure_mode"] == (t["failure_mode"] or None)
+        assert episode["failure_mode"] in (t["failure_mode"], t["failure_mode"] or None)

@@ -167,9 +167,9 @@ def _split(seed: int, pairs: int, valid_fraction: float) -> set[int]:
 def family_settings(family: str) -> dict:
     """What a family draws per attempt (ranges), for the file's generator attributes."""
     if family == "operator":
-        from lerobot_fork.sim.operator import STYLE_RANGES
+        from lerobot_fork.sim.operator import STYLE_RANGES, OperatorStyle
 
-        return {"style_ranges": STYLE_RANGES}
+        return {"style_ranges": STYLE_RANGES, "pause_steps": list(OperatorStyle.pause_steps)}
     return {"style": "expert.Style.draw", "noise": "white Gaussian on the position and rotation command"}
 
 

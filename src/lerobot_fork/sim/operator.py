@@ -52,7 +52,7 @@ class OperatorStyle:
     drift_tau: float = 8.0  # correlation time of the drift, in steps
     rot_noise: float = 0.015  # std of white rotation noise
     pause_prob: float = 0.3  # chance to hesitate at each decision point
-    pause_steps: tuple[int, int] = (3, 16)  # hesitation length range
+    pause_steps: tuple[int, int] = (4, 18)  # hesitation length range
     regrasp_prob: float = 0.15  # chance to let go once and close again before lifting
     hover: float = 0.09
     grasp_dz: float = 0.0
@@ -88,9 +88,9 @@ class OperatorStyle:
 # What OperatorStyle.draw draws, in this order (a [low, high] range is uniform; a constant stays fixed). Recorded in
 # generated files' generator attributes.
 STYLE_RANGES = {
-    "peak_speed": [0.05, 0.075], "speed_jitter": [0.15, 0.35], "side": [-1.0, 1.0], "curve": [0.1, 0.25],
-    "overshoot": [0.03, 0.15], "gain": [10.0, 15.0], "noise": [0.04, 0.09], "drift_tau": [5.0, 15.0],
-    "rot_noise": [0.01, 0.02], "pause_prob": [0.1, 0.3], "regrasp_prob": 0.15, "hover": [0.07, 0.11],
+    "peak_speed": [0.05, 0.075], "speed_jitter": [0.2, 0.42], "side": [-1.0, 1.0], "curve": [0.1, 0.25],
+    "overshoot": [0.03, 0.15], "gain": [10.0, 15.0], "noise": [0.065, 0.135], "drift_tau": [5.0, 15.0],
+    "rot_noise": [0.01, 0.02], "pause_prob": [0.175, 0.4], "regrasp_prob": 0.15, "hover": [0.07, 0.11],
     "grasp_dz": [-0.012, 0.0], "carry_z": [1.0, 1.08], "release_z": [0.92, 0.96], "place_offset": [-0.02, 0.02],
     "retreat_z": [1.02, 1.10],
 }
