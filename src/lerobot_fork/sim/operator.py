@@ -24,6 +24,7 @@ through it before any grasp), `dropback` (lift, then open over the start bin: th
 from __future__ import annotations
 
 import copy
+import itertools
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -205,7 +206,7 @@ class Operator:
             points.append(goal + self.style.overshoot * length * direction)
         points.append(goal)
         self.segments = []
-        for a, b in zip(points[:-1], points[1:]):
+        for a, b in itertools.pairwise(points):
             peak = self.style.peak_speed * want.speed * float(np.exp(self.rng.normal(0.0, self.style.speed_jitter)))
             steps = max(MIN_SEGMENT_STEPS, int(np.ceil(1.875 * np.linalg.norm(b - a) / peak)))  # min-jerk peak
             self.segments.append((a, b, steps))
