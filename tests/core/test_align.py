@@ -45,3 +45,44 @@ def test_dtw_constant_offset_and_constant_dimension_keep_identity():
     xf = np.concatenate([x, np.full((30, 1), 7.0)], 1)  # a constant offset costs every cell alike
     xs, xf = np.concatenate([xs, np.ones((30, 1))], 1), np.concatenate([xf, np.ones((30, 1))], 1)
     assert dtw_map(xs, xf, 25).tolist() == list(range(30))
+
+
+def _slope2_brute_force(x, y):
+    """Every path of steps (1,1), (1,2), (2,1) from (0, 0) to the end, the cell a (1,2) or (2,1) step passes over
+    counted and visited; the cheapest path's map (first visited column per row, then a running maximum)."""
+    ts, tf = len(x), len(y)
+    cost = ((x[:, None, :] - y[None, :, :]) ** 2).sum(-1)  # [Ts, Tf]
+    best = (np.inf, None)
+
+    def walk(i, j, total, cells):
+        nonlocal best
+        if (i, j) == (ts - 1, tf - 1):
+            if total < best[0]:
+                best = (total, list(cells))
+            return
+        for di, dj in ((1, 1), (1, 2), (2, 1)):
+            ni, nj = i + di, j + dj
+            if ni < ts and nj < tf:
+                over = {(1, 1): [], (1, 2): [(ni, nj - 1)], (2, 1): [(ni - 1, nj)]}[di, dj]  # the cell passed over
+                add = cost[ni, nj] + sum(cost[c] for c in over)
+                walk(ni, nj, total + add, cells + over + [(ni, nj)])
+
+    walk(0, 0, cost[0, 0], [(0, 0)])
+    first = np.full(ts, tf, np.int64)
+    for i, j in best[1]:
+        first[i] = min(first[i], j)
+    return np.maximum.accumulate(first)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_slope2_dtw_equals_brute_force(seed):
+    from lerobot_fork.core.align import zscore_pair
+
+    rng = np.random.default_rng(seed)
+    ts, tf = int(rng.integers(4, 8)), int(rng.integers(4, 8))
+    if not (ts <= 2 * tf - 1 and tf <= 2 * ts - 1):  # no slope2 path: dtw_map falls back to symmetric
+        ts = tf
+    obs_s, obs_f = rng.normal(size=(ts, 2)), rng.normal(size=(tf, 2))
+    xs, xf = zscore_pair(obs_s, obs_f)
+    got = dtw_map(obs_s, obs_f, radius=50, step="slope2")
+    np.testing.assert_array_equal(got, _slope2_brute_force(xs, xf))
