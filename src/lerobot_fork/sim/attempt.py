@@ -89,8 +89,8 @@ def run_attempt(
     start = ex.Start.from_view(ex.View.from_obs(obs))
     spec = plan.spec
 
-    states, actions, rewards, obs_seq, next_seq, phases, trace = [], [], [], [], [], [], []
-    fork, command_fork, behaviour, solved_at, timed_out = -1, -1, None, None, True
+    rec, trace = _Recording(), []
+    fork, command_fork, behaviour, timed_out = -1, -1, None, True
     for t in range(max_steps):
         view = ex.View.from_obs(obs)
         trace.append(view)
@@ -110,17 +110,8 @@ def run_attempt(
         else:
             decision = ex.decide(view, scene, style)
             action = ex.to_action(view, decision, style, rng)
-        states.append(sim_state(env))
-        obs_seq.append(obs)
-        actions.append(action)
-        phases.append(decision.phase)
-        obs = lowdim_obs(env.step(action)[0])
-        next_seq.append(obs)
-        solved = is_success(env)
-        rewards.append(1.0 if solved else 0.0)
-        if solved and solved_at is None:
-            solved_at = t
-        if role == SUCCESS and solved_at is not None and t >= solved_at + extra_after_success:
+        obs = rec.step(env, obs, action, decision.phase, t)
+        if role == SUCCESS and rec.solved_at is not None and t >= rec.solved_at + extra_after_success:
             timed_out = False
             break
         if behaviour is not None and behaviour.finished(ex.View.from_obs(obs)):
@@ -128,35 +119,10 @@ def run_attempt(
             break
 
     final = ex.View.from_obs(obs)
-    rewards = np.asarray(rewards)  # [T]
-    if role == SUCCESS:
-        behaved = not timed_out and bool(rewards[-1] > 0) and is_success(env)
-    else:
-        behaved = (
-            not timed_out
-            and behaviour is not None
-            and not rewards.any()
-            and behaviour.failed_as_intended(final, trace + [final])
-        )
-    dones = np.zeros(len(actions), dtype=np.int64)  # [T]
-    if role == SUCCESS:
-        dones[-1] = 1
-    return Attempt(
-        role=role,
-        states=np.stack(states),
-        actions=np.stack(actions),
-        rewards=rewards,
-        dones=dones,
-        obs={k: np.stack([o[k] for o in obs_seq]) for k in LOWDIM_KEYS},
-        next_obs={k: np.stack([o[k] for o in next_seq]) for k in LOWDIM_KEYS},
-        fork=fork,
-        command_fork=fork if role == SUCCESS else command_fork,
-        failure_mode=plan.mode if role == FAILURE else "",
-        behaved=behaved,
-        timed_out=timed_out,
-        phases=phases,
-        notes={k: v for k, v in (behaviour.notes.items() if behaviour else ()) if isinstance(v, (int, float, str))},
-    )
+    return rec.attempt(env, role=role, plan=plan, fork=fork, command_fork=command_fork, timed_out=timed_out,
+                       failed_as_intended=lambda: behaviour is not None
+                       and behaviour.failed_as_intended(final, trace + [final]),
+                       notes=behaviour.notes if behaviour else {})
 
 
 def run_operator_attempt(
@@ -183,8 +149,8 @@ def run_operator_attempt(
     spec = op.OPERATOR_FAILURES[plan.mode]
     tolerance = operator.style.as_scripted()
 
-    states, actions, rewards, obs_seq, next_seq, phases, trace = [], [], [], [], [], [], []
-    fork, command_fork, shadow, solved_at, timed_out = -1, -1, None, None, True
+    rec, trace = _Recording(), []
+    fork, command_fork, shadow, timed_out = -1, -1, None, True
     for t in range(max_steps):
         view = ex.View.from_obs(obs)
         trace.append(view)
@@ -200,17 +166,8 @@ def run_operator_attempt(
             _, expert_cmd, _ = shadow.act(view, obs)
             if ex.commands_differ(cmd, expert_cmd, tolerance):
                 command_fork = t
-        states.append(sim_state(env))
-        obs_seq.append(obs)
-        actions.append(action)
-        phases.append(phase)
-        obs = lowdim_obs(env.step(action)[0])
-        next_seq.append(obs)
-        solved = is_success(env)
-        rewards.append(1.0 if solved else 0.0)
-        if solved and solved_at is None:
-            solved_at = t
-        if role == SUCCESS and solved_at is not None and t >= solved_at + extra_after_success:
+        obs = rec.step(env, obs, action, phase, t)
+        if role == SUCCESS and rec.solved_at is not None and t >= rec.solved_at + extra_after_success:
             timed_out = False
             break
         if shadow is not None and operator.finished(ex.View.from_obs(obs)):
@@ -218,21 +175,49 @@ def run_operator_attempt(
             break
 
     final = ex.View.from_obs(obs)
-    rewards = np.asarray(rewards)  # [T]
-    if role == SUCCESS:
-        behaved = not timed_out and bool(rewards[-1] > 0) and is_success(env)
-    else:
-        behaved = (not timed_out and shadow is not None and not rewards.any()
-                   and operator.failed_as_intended(final, trace + [final]))
-    dones = np.zeros(len(actions), dtype=np.int64)  # [T]
-    if role == SUCCESS:
-        dones[-1] = 1
-    notes = getattr(operator, "notes", {})
-    return Attempt(
-        role=role, states=np.stack(states), actions=np.stack(actions), rewards=rewards, dones=dones,
-        obs={k: np.stack([o[k] for o in obs_seq]) for k in LOWDIM_KEYS},
-        next_obs={k: np.stack([o[k] for o in next_seq]) for k in LOWDIM_KEYS},
-        fork=fork, command_fork=fork if role == SUCCESS else command_fork,
-        failure_mode=plan.mode if role == FAILURE else "", behaved=behaved, timed_out=timed_out, phases=phases,
-        notes={k: v for k, v in notes.items() if isinstance(v, (int, float, str))},
-    )
+    return rec.attempt(env, role=role, plan=plan, fork=fork, command_fork=command_fork, timed_out=timed_out,
+                       failed_as_intended=lambda: shadow is not None
+                       and operator.failed_as_intended(final, trace + [final]),
+                       notes=getattr(operator, "notes", {}))
+
+
+class _Recording:
+    """What an attempt records step by step as RoboMimic stores a demo (both families)."""
+
+    def __init__(self):
+        self.states, self.actions, self.rewards, self.obs, self.next_obs, self.phases = [], [], [], [], [], []
+        self.solved_at: int | None = None
+
+    def step(self, env, obs: dict, action: np.ndarray, phase: str, t: int) -> dict:
+        """Record the state and observation before `action`, step the env, record the outcome; -> next obs."""
+        self.states.append(sim_state(env))
+        self.obs.append(obs)
+        self.actions.append(action)
+        self.phases.append(phase)
+        obs = lowdim_obs(env.step(action)[0])
+        self.next_obs.append(obs)
+        solved = is_success(env)
+        self.rewards.append(1.0 if solved else 0.0)
+        if solved and self.solved_at is None:
+            self.solved_at = t
+        return obs
+
+    def attempt(self, env, *, role, plan, fork, command_fork, timed_out, failed_as_intended, notes) -> Attempt:
+        """The Attempt: a success behaved if it ends solved, a failure if it never scored and
+        `failed_as_intended()`."""
+        rewards = np.asarray(self.rewards)  # [T]
+        if role == SUCCESS:
+            behaved = not timed_out and bool(rewards[-1] > 0) and is_success(env)
+        else:
+            behaved = not timed_out and not rewards.any() and failed_as_intended()
+        dones = np.zeros(len(self.actions), dtype=np.int64)  # [T]
+        if role == SUCCESS:
+            dones[-1] = 1
+        return Attempt(
+            role=role, states=np.stack(self.states), actions=np.stack(self.actions), rewards=rewards, dones=dones,
+            obs={k: np.stack([o[k] for o in self.obs]) for k in LOWDIM_KEYS},
+            next_obs={k: np.stack([o[k] for o in self.next_obs]) for k in LOWDIM_KEYS},
+            fork=fork, command_fork=fork if role == SUCCESS else command_fork,
+            failure_mode=plan.mode if role == FAILURE else "", behaved=bool(behaved), timed_out=timed_out,
+            phases=self.phases, notes={k: v for k, v in notes.items() if isinstance(v, (int, float, str))},
+        )
