@@ -1,0 +1,85 @@
+"""Development harness of the `auto` detector (issue 13): cache a converted dataset's mining arrays, run the
+detector with settings from the command line, print the accuracy summary. Use on development files only.
+
+    .venv/bin/python scripts/dev/auto_dev.py outputs/ds/scripted_mixed_s0 --set quantile=0.95 false_alarm=0.05
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import pickle
+from pathlib import Path
+
+import numpy as np
+
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+
+
+def load(root: Path):
+    cache = root.parent / f".{root.name}.mining.pkl"
+    if cache.exists():
+        return pickle.loads(cache.read_bytes())
+    from lerobot_fork.curation.observations import mining_arrays
+    from lerobot_fork.curation.pairs import pair_episodes
+    from lerobot_fork.datasets.sidecar import read_sidecar
+    from lerobot_fork.latent.observation_space import open_dataset
+
+    ds = open_dataset(root, "local/x")
+    sc = read_sidecar(root)
+    recs = sc["episodes"]
+    pairs = pair_episodes(recs).pairs
+    obs, act = mining_arrays(ds, sc, progress=False)
+    data = {"obs": obs, "act": act, "pairs": [(p[0], p[1], p[2]) for p in pairs],
+            "records": {r["episode_index"]: r for r in recs}}
+    cache.write_bytes(pickle.dumps(data))
+    return data
+
+
+def run(data, settings, dir_cols=(0, 1, 2, 3, 4, 5), disc_cols=(6,), verbose=False):
+    from lerobot_fork.core.auto import AutoConfig, calibrate, detect
+    from lerobot_fork.evaluation.fork_accuracy import summarize_errors
+
+    cfg = AutoConfig(**settings)
+    succ = sorted({s for _, s, _ in data["pairs"]})
+    cal = calibrate([(data["obs"][s], data["act"][s]) for s in succ], dir_cols, disc_cols, cfg)
+    rows = []
+    for pid, s, f in data["pairs"]:
+        rec = data["records"][f]
+        tau, fb, e, lo, hi = detect(data["obs"][s], data["act"][s], data["obs"][f], data["act"][f], cal, dir_cols,
+                                    disc_cols, cfg)
+        rows.append((pid, rec.get("failure_mode"), tau, rec["command_fork"], fb))
+    err = np.array([r[2] - r[3] for r in rows])
+    out = {"all": summarize_errors(err)}
+    for m in sorted({r[1] for r in rows}):
+        out[m] = summarize_errors(np.array([r[2] - r[3] for r in rows if r[1] == m]))
+    return cal, rows, out
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("roots", nargs="+", type=Path)
+    ap.add_argument("--set", nargs="*", default=[])
+    ap.add_argument("--dir-cols", default="0,1,2,3,4,5")
+    ap.add_argument("--misses", action="store_true")
+    args = ap.parse_args()
+    settings = {}
+    for kv in args.set:
+        k, v = kv.split("=")
+        settings[k] = float(v) if "." in v else int(v)
+    dir_cols = tuple(int(c) for c in args.dir_cols.split(","))
+    for root in args.roots:
+        cal, rows, out = run(load(root), settings, dir_cols=dir_cols)
+        print(root.name, cal.as_report())
+        for m, d in out.items():
+            print(f"  {m:10s} n={d['pairs']:3d} med={d['median_abs']:4.1f} w8={d['within_8']:.2f} "
+                  f"late8={d['late_8']:.2f} worst_late={d['worst_late']:3d} worst_early={d['worst_early']:4d} "
+                  f">20={d['beyond_20']}")
+        if args.misses:
+            for pid, mode, tau, truth, fb in rows:
+                if abs(tau - truth) > 8:
+                    print(f"    pair {pid} {mode} tau {tau} truth {truth} err {tau - truth} fallback {fb}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,272 @@
+"""`auto`: a layout-free fork detector that calibrates itself on the dataset's successes (not in the paper;
+docs/fork_accuracy.md, "auto").
+
+Null: two successful attempts from nearby initial states show what "still on a successful path" looks like.
+Each success is compared with its nearest other success (by initial state) exactly as a failure is compared
+with its success; the distribution of that divergence sets every unit the detector uses, so it holds no
+constant in any dataset's units and no column index.
+
+Per pair (failure f against its success s):
+1. Scale: every observation and continuous action column is divided by its spread over the calibration
+   successes (`column_scales`), so a column in millimetres and the same column in metres give the same fork.
+2. Align: unconstrained DTW of the failure's scaled observations to the success's (`align.dtw_ranges`): each
+   failure frame i gets a range [lo(i), hi(i)] of success frames.
+3. Divergence components at failure frame i, each the smallest over success frames j within `tolerance` of
+   that range (timing differences are forgiven; a difference that persists is behaviour):
+   - direction: |u_f(i) - u_s(j)| / 2 of the unit continuous actions, damped by m / (m + action_eps),
+     m = min(|a_f(i)|, |a_s(j)|), so that near-zero actions (hovering, settling) do not disagree;
+   - size: |a_f(i) - a_s(j)| over the continuous action columns (a change of speed keeps the direction);
+   - command: largest |a_f(i) - a_s(j)| / span over the discrete action columns, within `discrete_tolerance`;
+   - state: |o_f(i) - o_s(j)| over the observation columns (a failure that lines up beside the goal).
+4. Normalize: each component is divided by its `quantile` over the null (the command component by at least
+   half its span: successes may never disagree in a command); e(i) = the largest normalized component,
+   smoothed over `smooth_width` frames. On the null, e > 1 happens on about (1 - quantile) of the frames.
+5. Detect: one-sided CUSUM S_i = max(0, S_(i-1) + e_i - 1). The height is the (1 - `false_alarm`) quantile of
+   max_i S_i over the null pairs: at most that fraction of success-vs-success comparisons would be called
+   forked. The fork is the first frame of the first excursion that reaches the height; no alarm: the argmax
+   of e (fallback).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numba
+import numpy as np
+
+from lerobot_fork.core.align import dtw_ranges
+from lerobot_fork.core.score import smooth
+from lerobot_fork.errors import ForkError
+
+N_COMPONENTS = 4  # direction, size, command, state
+COMPONENTS = ("direction", "size", "command", "state")
+
+
+@dataclass(frozen=True)
+class AutoConfig:
+    quantile: float = 0.925  # null quantile that is one unit of each divergence component
+    false_alarm: float = 0.2  # share of null (success vs success) comparisons the CUSUM height lets alarm
+    action_eps: float = 0.25  # action norm (in column spreads) at which a direction disagreement counts half
+    tolerance: int = 1  # success frames either side of the aligned range searched for the actions and state
+    discrete_tolerance: int = 3  # ... and for the commands (an open/close a frame or two apart)
+    smooth_width: int = 1  # centred moving average of e before the CUSUM
+    min_prefix: int = 12  # a failure keeps max(min_prefix, tau_f) frames (clipped to its length)
+
+    def __post_init__(self):
+        if not 0.5 <= self.quantile < 1.0 or not 0.0 < self.false_alarm < 1.0:
+            raise ForkError(f"quantile in [0.5, 1) and false_alarm in (0, 1) required, got {self.quantile}, "
+                            f"{self.false_alarm}")
+        if self.action_eps < 0 or self.tolerance < 0 or self.discrete_tolerance < 0 or self.smooth_width < 1 \
+                or self.min_prefix < 0:
+            raise ForkError(f"action_eps, tolerances, min_prefix >= 0 and smooth_width >= 1 required: {self}")
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """What the null taught: column spreads, component units and the CUSUM height."""
+
+    obs_scale: np.ndarray  # [D] spread of each observation column over the successes (1 for a constant column)
+    act_scale: np.ndarray  # [A] ... of each continuous action column (discrete columns: 1, unused)
+    unit: np.ndarray  # [4] null quantile of each divergence component
+    height: float  # CUSUM height
+    null_pairs: int
+    null_alarm_rate: float  # share of null pairs whose CUSUM reaches the height (<= false_alarm)
+    extra: dict = field(default_factory=dict, compare=False)
+
+    def as_report(self) -> dict:
+        return {"null_pairs": self.null_pairs, "null_alarm_rate": round(self.null_alarm_rate, 4),
+                "height": round(float(self.height), 4),
+                "units": {c: round(float(u), 6) for c, u in zip(COMPONENTS, self.unit)}}
+
+
+def column_scales(frames: np.ndarray) -> np.ndarray:
+    """[D] robust spread of each column over stacked frames [N, D]: the interquartile range / 1.349 (the std
+    of a normal), the std where that is 0 (a column that is mostly constant), 1 for a constant column."""
+    q1, q3 = np.percentile(frames, [25, 75], axis=0)
+    s = (q3 - q1) / 1.349
+    std = frames.std(axis=0)
+    s = np.where(s > 1e-12 * (1 + np.abs(q1)), s, std)
+    return np.where(s > 1e-12 * (1 + np.abs(q1)), s, 1.0)
+
+
+@numba.njit(cache=True)
+def components(xs, xf, as_, af_, lo, hi, dir_cols, disc_cols, eps, tol, tol_disc):
+    """[Tf, 4] divergence components of failure frames (module doc, step 3). xs [Ts, D], xf [Tf, D]: scaled
+    observations; as_ [Ts, A], af_ [Tf, A]: actions, continuous columns scaled."""
+    tf, ts = xf.shape[0], xs.shape[0]
+    nf = np.zeros(tf)
+    ns = np.zeros(ts)
+    for i in range(tf):
+        for c in dir_cols:
+            nf[i] += af_[i, c] ** 2
+        nf[i] = math.sqrt(nf[i])
+    for j in range(ts):
+        for c in dir_cols:
+            ns[j] += as_[j, c] ** 2
+        ns[j] = math.sqrt(ns[j])
+    span = np.zeros(disc_cols.shape[0])
+    for q in range(disc_cols.shape[0]):
+        c = disc_cols[q]
+        span[q] = max(af_[:, c].max(), as_[:, c].max()) - min(af_[:, c].min(), as_[:, c].min())
+    off = xf[0] - xs[0]  # where the two attempts started apart
+    out = np.zeros((tf, 4))
+    for i in range(tf):
+        j0, j1 = max(lo[i] - tol, 0), min(hi[i] + tol, ts - 1)
+        best_dir, best_size, best_state = np.inf, np.inf, np.inf
+        for j in range(j0, j1 + 1):
+            m = min(nf[i], ns[j])
+            d = 0.0
+            if m > 0.0:
+                s = 0.0
+                for c in dir_cols:
+                    t = af_[i, c] / nf[i] - as_[j, c] / ns[j]
+                    s += t * t
+                d = 0.5 * math.sqrt(s) * m / (m + eps)
+            size = 0.0
+            for c in dir_cols:
+                size = max(size, abs(af_[i, c] - as_[j, c]))
+            st = 0.0
+            for k in range(xs.shape[1]):
+                t = xf[i, k] - xs[j, k]
+                st = max(st, min(abs(t), abs(t - off[k])))
+            best_dir = min(best_dir, d)
+            best_size = min(best_size, size)
+            best_state = min(best_state, st)
+        best_disc = 0.0
+        if disc_cols.shape[0] > 0:
+            best_disc = np.inf
+            for j in range(max(lo[i] - tol_disc, 0), min(hi[i] + tol_disc, ts - 1) + 1):
+                d = 0.0
+                for q in range(disc_cols.shape[0]):
+                    if span[q] > 0.0:
+                        d = max(d, abs(af_[i, disc_cols[q]] - as_[j, disc_cols[q]]) / span[q])
+                best_disc = min(best_disc, d)
+        out[i, 0] = best_dir if dir_cols.shape[0] > 0 else 0.0
+        out[i, 1] = best_size if dir_cols.shape[0] > 0 else 0.0
+        out[i, 2] = best_disc
+        out[i, 3] = best_state
+    return out
+
+
+@numba.njit(cache=True)
+def column_differences(xs, xf, a_s, a_f, lo, hi, tol):
+    """[Tf, D + A] per column, the smallest |difference| over the success frames within tol of the aligned
+    range (observations: also allowing for the start offset, as `components`)."""
+    tf, ts, dim, adim = xf.shape[0], xs.shape[0], xs.shape[1], a_s.shape[1]
+    off = xf[0] - xs[0]
+    out = np.full((tf, dim + adim), np.inf)
+    for i in range(tf):
+        for j in range(max(lo[i] - tol, 0), min(hi[i] + tol, ts - 1) + 1):
+            for k in range(dim):
+                t = xf[i, k] - xs[j, k]
+                out[i, k] = min(out[i, k], min(abs(t), abs(t - off[k])))
+            for k in range(adim):
+                out[i, dim + k] = min(out[i, dim + k], abs(a_f[i, k] - a_s[j, k]))
+    return out
+
+
+@numba.njit(cache=True)
+def divergence(comp, unit, width):
+    """[T] e = smoothed max over components of comp / unit (a zero unit leaves its component out)."""
+    e = np.zeros(comp.shape[0])
+    for i in range(comp.shape[0]):
+        for c in range(comp.shape[1]):
+            if unit[c] > 0.0:
+                e[i] = max(e[i], comp[i, c] / unit[c])
+    return smooth(e, width) if width > 1 else e
+
+
+@numba.njit(cache=True)
+def cusum_max(e):
+    s = 0.0
+    best = 0.0
+    for i in range(e.shape[0]):
+        s = max(0.0, s + e[i] - 1.0)
+        best = max(best, s)
+    return best
+
+
+@numba.njit(cache=True)
+def cusum_alarm(e, height):
+    """-> (first frame of the first excursion of S = max(0, S + e - 1) above height, fallback)."""
+    s = 0.0
+    start = 0
+    for i in range(e.shape[0]):
+        if s == 0.0:
+            start = i
+        s = max(0.0, s + e[i] - 1.0)
+        if s > height:
+            return start, False
+    return int(np.argmax(e)), True
+
+
+@numba.njit(cache=True)
+def pair_components(os_, as_, of_, af_, obs_scale, act_scale, dir_cols, disc_cols, eps, tol, tol_disc):
+    """Scale, align, and compute the components of one pair -> (comp [Tf, 4], lo [Tf], hi [Tf])."""
+    xs = os_ / obs_scale
+    xf = of_ / obs_scale
+    a_s = as_.copy()
+    a_f = af_.copy()
+    for c in dir_cols:
+        a_s[:, c] /= act_scale[c]
+        a_f[:, c] /= act_scale[c]
+    lo, hi = dtw_ranges(xf, xs)
+    return components(xs, xf, a_s, a_f, lo, hi, dir_cols, disc_cols, eps, tol, tol_disc), lo, hi
+
+
+def _null_partners(initial: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """[S] index of each success's nearest other success by scaled initial state."""
+    x = initial / scale
+    d = ((x[:, None, :] - x[None, :, :]) ** 2).sum(-1)
+    np.fill_diagonal(d, np.inf)
+    return np.argmin(d, axis=1)
+
+
+def calibrate(successes, dir_cols, disc_cols, config: AutoConfig = AutoConfig()) -> Calibration:
+    """Null from successes [(obs [T, D], act [T, A]), ...] (at least 2): each against its nearest other one."""
+    if len(successes) < 2:
+        raise ForkError(f"the auto detector calibrates on at least 2 successful episodes, got {len(successes)} "
+                        "(choose another preset, e.g. --preset paper, for a single pair)")
+    dir_cols = np.asarray(dir_cols, np.int64)
+    disc_cols = np.asarray(disc_cols, np.int64)
+    obs = [np.ascontiguousarray(o, np.float64) for o, _ in successes]
+    act = [np.ascontiguousarray(a, np.float64) for _, a in successes]
+    spread_o = column_scales(np.concatenate(obs))
+    spread_a = column_scales(np.concatenate(act))
+    partner = _null_partners(np.stack([o[0] for o in obs]), spread_o)
+    # pass 1: align by column spreads; each column's unit = the null quantile of its aligned difference
+    diffs = []
+    for k in range(len(obs)):
+        xs, xf = obs[partner[k]] / spread_o, obs[k] / spread_o
+        lo, hi = dtw_ranges(xf, xs)
+        diffs.append(column_differences(obs[partner[k]], obs[k], act[partner[k]], act[k], lo, hi, config.tolerance))
+    col_unit = np.quantile(np.concatenate(diffs), config.quantile, axis=0)
+    dim = obs[0].shape[1]
+    obs_scale = np.where(col_unit[:dim] > 0, col_unit[:dim], spread_o)
+    act_scale = np.where(col_unit[dim:] > 0, col_unit[dim:], spread_a)
+    comps = [pair_components(obs[partner[k]], act[partner[k]], obs[k], act[k], obs_scale, act_scale, dir_cols,
+                             disc_cols, config.action_eps, config.tolerance, config.discrete_tolerance)[0]
+             for k in range(len(obs))]
+    allc = np.concatenate(comps)
+    unit = np.quantile(allc, config.quantile, axis=0)
+    unit[2] = max(unit[2], 0.5) if len(disc_cols) else 0.0
+    if len(dir_cols) == 0:
+        unit[0] = unit[1] = 0.0
+    unit[3] = max(unit[3], 1e-9)  # identical successes: any state difference diverges
+    maxima = np.array([cusum_max(divergence(c, unit, config.smooth_width)) for c in comps])
+    height = max(float(np.quantile(maxima, 1.0 - config.false_alarm, method="higher")), 1.0)
+    return Calibration(obs_scale, act_scale, unit, height, len(obs), float(np.mean(maxima > height)),
+                       {"partners": partner})
+
+
+def detect(os_, as_, of_, af_, calibration: Calibration, dir_cols, disc_cols, config: AutoConfig = AutoConfig()):
+    """One pair -> (tau_f, fallback, e [Tf], lo [Tf], hi [Tf])."""
+    comp, lo, hi = pair_components(np.ascontiguousarray(os_, np.float64), np.ascontiguousarray(as_, np.float64),
+                                   np.ascontiguousarray(of_, np.float64), np.ascontiguousarray(af_, np.float64),
+                                   calibration.obs_scale, calibration.act_scale, np.asarray(dir_cols, np.int64),
+                                   np.asarray(disc_cols, np.int64), config.action_eps, config.tolerance,
+                                   config.discrete_tolerance)
+    e = divergence(comp, calibration.unit, config.smooth_width)
+    tau_f, fallback = cusum_alarm(e, calibration.height)
+    return int(tau_f), bool(fallback), e, lo, hi
