@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from lerobot_fork.core.config import PRESETS
+from lerobot_fork.core.config import DEFAULT_PRESET, PRESETS
 
 NAME = "evaluate-forks"
 HELP = "Error of the mined failure fork against the recorded true fork, per failure mode, preset and alignment."
@@ -14,7 +14,8 @@ HELP = "Error of the mined failure fork against the recorded true fork, per fail
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--repo-id", required=True)
     p.add_argument("--root", type=Path, required=True, help="local LeRobotDataset with true forks in its sidecar")
-    p.add_argument("--presets", nargs="+", default=["paper"], choices=sorted(PRESETS))
+    p.add_argument("--presets", nargs="+", default=[DEFAULT_PRESET], choices=sorted(PRESETS),
+                   help=f"detector presets (default {DEFAULT_PRESET}); auto always aligns by DTW")
     p.add_argument("--align", nargs="+", default=["time", "dtw"], choices=["time", "dtw"])
     p.add_argument("--space", choices=["state", "latent", "hybrid"], default="state")
     p.add_argument("--encoder", default=None)

@@ -29,6 +29,9 @@ Per pair (failure f against its success s):
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
+import json
 import math
 from dataclasses import dataclass, field
 
@@ -60,6 +63,20 @@ class AutoConfig:
         if self.action_eps < 0 or self.tolerance < 0 or self.discrete_tolerance < 0 or self.smooth_width < 1 \
                 or self.min_prefix < 0:
             raise ForkError(f"action_eps, tolerances, min_prefix >= 0 and smooth_width >= 1 required: {self}")
+
+    detector = "auto"
+    align = "dtw"  # fixed: unconstrained DTW (reported beside the other detectors' alignment)
+    min_length = 2  # shortest attempt the detector accepts
+
+    def replace(self, **changes) -> AutoConfig:
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        return {"detector": self.detector, **dataclasses.asdict(self)}
+
+    def hash(self) -> str:
+        """Stable short hash of every knob and the detector's name, recorded beside curated data."""
+        return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()[:12]
 
 
 @dataclass(frozen=True)
@@ -260,8 +277,9 @@ def calibrate(successes, dir_cols, disc_cols, config: AutoConfig = AutoConfig())
                        {"partners": partner})
 
 
-def detect(os_, as_, of_, af_, calibration: Calibration, dir_cols, disc_cols, config: AutoConfig = AutoConfig()):
-    """One pair -> (tau_f, fallback, e [Tf], lo [Tf], hi [Tf])."""
+def detect(os_, as_, of_, af_, calibration: Calibration, dir_cols, disc_cols, config: AutoConfig = AutoConfig(),
+           with_state: bool = False):
+    """One pair -> (tau_f, fallback, e [Tf], lo [Tf], hi [Tf]) (+ the normalized state component [Tf])."""
     comp, lo, hi = pair_components(np.ascontiguousarray(os_, np.float64), np.ascontiguousarray(as_, np.float64),
                                    np.ascontiguousarray(of_, np.float64), np.ascontiguousarray(af_, np.float64),
                                    calibration.obs_scale, calibration.act_scale, np.asarray(dir_cols, np.int64),
@@ -269,4 +287,6 @@ def detect(os_, as_, of_, af_, calibration: Calibration, dir_cols, disc_cols, co
                                    config.discrete_tolerance)
     e = divergence(comp, calibration.unit, config.smooth_width)
     tau_f, fallback = cusum_alarm(e, calibration.height)
+    if with_state:
+        return int(tau_f), bool(fallback), e, lo, hi, comp[:, 3] / calibration.unit[3]
     return int(tau_f), bool(fallback), e, lo, hi

@@ -124,8 +124,15 @@ _LATER_KNOBS = {"obs_dims": None, "onset_threshold": 1.5, "onset_run": 3, "actio
 
 @dataclass(frozen=True)
 class Preset:
-    config: MinerConfig
+    """A named detector setting: its config (MinerConfig: the paper's miner and the onset rules; AutoConfig: the
+    auto detector) and what it does."""
+
+    config: object
     doc: str = field(default="", compare=False)
+
+    @property
+    def detector(self) -> str:
+        return getattr(self.config, "detector", "miner")
 
 
 _PAPER = MinerConfig()
@@ -243,12 +250,26 @@ PRESETS.update({
     ),
 })
 
-# The preset a caller gets when it names none. It stays "paper" until the lead switches it
-# (docs/fork_accuracy.md has the numbers that decide).
-DEFAULT_PRESET = "paper"
+# The self-calibrating, layout-free detector (core/auto.py): no column index and no constant in any dataset's
+# units; quantile 0.925 and false alarm 0.2 are the middle of the plateau found on the development files
+# (docs/fork_accuracy.md, "auto").
+def _auto_preset():
+    from lerobot_fork.core.auto import AutoConfig
+
+    return Preset(AutoConfig(), "Self-calibrating detector: every column in units of how much two successes from "
+                                "nearby starts disagree in it; fork = start of the first CUSUM excursion that "
+                                "no more than 20 % of success-vs-success comparisons reach. Reads the action "
+                                "columns' roles (continuous, discrete). Not in the paper.")
 
 
-def get_preset(name: str, **overrides) -> MinerConfig:
+PRESETS["auto"] = _auto_preset()
+
+# The preset a caller gets when it names none (docs/fork_accuracy.md has the numbers that decided it).
+DEFAULT_PRESET = "auto"
+
+
+def get_preset(name: str, **overrides):
+    """The config of a named preset (a MinerConfig, or the auto detector's AutoConfig), with overrides."""
     try:
         config = PRESETS[name].config
     except KeyError:

@@ -23,7 +23,9 @@ from pathlib import Path
 import numpy as np
 
 from lerobot_fork import __version__
-from lerobot_fork.core import FailureFork, MinerConfig, apply_rule, get_preset, mine_pairs
+from lerobot_fork.core import FailureFork, MinerConfig, apply_rule, get_preset
+from lerobot_fork.core.config import DEFAULT_PRESET
+from lerobot_fork.core.detectors import mine
 from lerobot_fork.curation.pairs import pair_episodes
 from lerobot_fork.curation.truncation import (
     TABLE_NAME,
@@ -42,7 +44,7 @@ DEFAULT_FEATURES = ("timestamp", "frame_index", "episode_index", "index", "task_
 class CurateConfig:
     rule: str = "cop_prefix"  # cop_prefix | bc_all | bc_success | bc_success_equal_transitions | midpoint_prefix |
     #                           shuffled_prefix | global_median_prefix | mismatched_fork_prefix | late+K
-    preset: str = "paper"  # miner preset (lerobot_fork.core.config.PRESETS)
+    preset: str = DEFAULT_PRESET  # detector preset (lerobot_fork.core.config.PRESETS): auto, paper, ...
     align: str | None = None  # time | dtw; None = the preset's
     chunk: int | None = None  # H of the action chunks; None = the preset's
     future: int | None = None  # Delta of the future-state divergence; None = the preset's
@@ -65,10 +67,16 @@ class CurateConfig:
     quaternion_columns: tuple | None = None  # 'feature:index' starts of quaternion blocks; None = from the data
     discrete_action_columns: tuple | None = None  # 'feature:index' discrete action columns; None = from the data
 
-    def miner(self) -> MinerConfig:
+    def miner(self):
+        """The detector's config: a MinerConfig, or the auto detector's AutoConfig (no align, chunk, future)."""
         config = get_preset(self.preset)
         changes = {k: v for k, v in (("align", self.align), ("chunk", self.chunk), ("future", self.future),
                                       ("min_prefix", self.min_prefix)) if v is not None}
+        if not isinstance(config, MinerConfig):
+            fixed = sorted(set(changes) - {"min_prefix"})
+            if fixed:
+                raise ForkError(f"preset {self.preset!r} has no {', '.join(fixed)} (it aligns by DTW and reads single "
+                                "frames); leave them out or choose a MinerConfig preset such as paper", key=fixed[0])
         for name in ("chunk", "future", "min_prefix"):
             value = changes.get(name)
             if value is not None and (isinstance(value, bool) or int(value) != value):
@@ -159,8 +167,11 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
                             "--on-bad-pair skip to list such pairs in the report instead", file=root, episode=f)
     if not usable:
         raise ForkError("no usable success/failure pair", file=root)
-    forks_batch = mine_pairs([(obs[s], act[s], obs[f], act[f]) for _, s, f, _ in usable], miner,
-                             [pid for pid, *_ in usable])
+    successes = [(obs[e], act[e]) for e in episodes if records[e]["role"] == "success"
+                 and len(obs[e]) >= miner.min_length]
+    forks_batch = mine([(obs[s], act[s], obs[f], act[f]) for _, s, f, _ in usable], miner, [pid for pid, *_ in usable],
+                       continuous_actions=roles.continuous_action_columns,
+                       discrete_actions=roles.discrete_action_columns, successes=successes)
     forks = {pid: forks_batch[k] for k, (pid, *_) in enumerate(usable)}
 
     train = set(forks) if config.train_pairs is None else set(config.train_pairs) & set(forks)

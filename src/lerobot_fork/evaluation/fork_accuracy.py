@@ -16,7 +16,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from lerobot_fork.core import get_preset, mine_pairs
+from lerobot_fork.core import get_preset
+from lerobot_fork.core.config import DEFAULT_PRESET, MinerConfig
+from lerobot_fork.core.detectors import mine
 from lerobot_fork.curation.pairs import pair_episodes
 from lerobot_fork.errors import ForkError
 
@@ -54,7 +56,7 @@ def summarize_errors(errors: np.ndarray, truth: np.ndarray | None = None, keep: 
 TRUTHS = ("command_fork", "true_fork")
 
 
-def evaluate_forks(repo_id: str, root: Path, presets=("paper",), aligns=("time", "dtw"), *, space="state",
+def evaluate_forks(repo_id: str, root: Path, presets=(DEFAULT_PRESET,), aligns=("time", "dtw"), *, space="state",
                    encoder=None, encoder_weights=None, cameras=None, device="cpu", quaternion_continuity=True,
                    truth="command_fork", progress=True) -> ForkAccuracy:
     from lerobot_fork.curation.observations import mining_arrays
@@ -83,11 +85,14 @@ def evaluate_forks(repo_id: str, root: Path, presets=("paper",), aligns=("time",
                              cameras=cameras, device=device, quaternion_continuity=quaternion_continuity,
                              progress=progress)
     arrays = [(obs[s], act[s], obs[f], act[f]) for _, s, f in truth_pairs]
+    roles = _action_roles(dataset)
+    successes = [(obs[r["episode_index"]], act[r["episode_index"]]) for r in records if r["role"] == "success"]
     rows = []
     for preset in presets:
-        for align in aligns:
-            config = get_preset(preset).replace(align=align)
-            forks = mine_pairs(arrays, config, [pid for pid, _, _ in truth_pairs])
+        base = get_preset(preset)
+        for align in (aligns if isinstance(base, MinerConfig) else (base.align,)):  # auto: DTW only
+            config = base.replace(align=align) if isinstance(base, MinerConfig) else base
+            forks = mine(arrays, config, [pid for pid, _, _ in truth_pairs], successes=successes, **roles)
             for k, (pid, s, f) in enumerate(truth_pairs):
                 true = int(records[f][truth])
                 rows.append({"preset": preset, "align": align, "space": space,
@@ -106,6 +111,14 @@ def evaluate_forks(repo_id: str, root: Path, presets=("paper",), aligns=("time",
                                                sub["keep_len"].to_numpy()),
                             "fallback_rate": float(sub["fallback"].mean())})
     return ForkAccuracy(per_pair, pd.DataFrame(summary))
+
+
+def _action_roles(dataset) -> dict:
+    """Continuous and discrete action columns (curation.roles: the roles file, else inferred from the values)."""
+    from lerobot_fork.curation.roles import column_roles
+
+    roles = column_roles(dataset)
+    return {"continuous_actions": roles.continuous_action_columns, "discrete_actions": roles.discrete_action_columns}
 
 
 def write_fork_accuracy(result: ForkAccuracy, out_dir: Path) -> Path:
