@@ -67,7 +67,8 @@ def test_later_knobs_leave_the_paper_hash_alone():
     assert MinerConfig(onset_run=4).hash() != MinerConfig().hash()
 
 
-def test_onset_presets_are_documented_and_default_stays_paper():
+def test_onset_presets_are_documented_and_the_default_is_auto():
     for name in ("onset", "onset_can"):
         assert PRESETS[name].doc and PRESETS[name].config.selection == "onset"
-    assert DEFAULT_PRESET in PRESETS and DEFAULT_PRESET == "paper"
+    assert DEFAULT_PRESET == "auto" and PRESETS[DEFAULT_PRESET].detector == "auto"
+    assert PRESETS["paper"].config == MinerConfig()  # the paper's rule stays selectable, unchanged

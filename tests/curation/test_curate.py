@@ -53,7 +53,7 @@ def test_every_rule_end_to_end(planted_dataset, tmp_path, rule):
 def test_metadata_equals_core_and_frames_are_prefixes(planted_dataset, tmp_path):
     hdf5, root, repo = planted_dataset(4)
     out = tmp_path / "out"
-    curate(repo, root, "local/out", out, CurateConfig(rule="cop_prefix", align="dtw"), progress=False)
+    curate(repo, root, "local/out", out, CurateConfig(rule="cop_prefix", preset="paper", align="dtw"), progress=False)
     table = pd.read_parquet(out / "meta" / "lerobot_fork_truncation.parquet")
     ds, obs, act = _columns(root, repo)
     _, cobs, cact = _columns(out, "local/out")
@@ -115,10 +115,11 @@ def test_interrupted_write_leaves_no_output(planted_dataset, tmp_path, monkeypat
 
 def test_short_pair_is_an_error_or_a_listed_skip(planted_dataset, tmp_path):
     _, root, repo = planted_dataset(4, short_pair=2)
-    with pytest.raises(ForkError, match=r"pair 2 .*failure has 15 frames"):
-        curate(repo, root, "local/o", tmp_path / "out", progress=False)
+    with pytest.raises(ForkError, match=r"pair 2 .*failure has 15 frames"):  # the paper's chunk + future = 20
+        curate(repo, root, "local/o", tmp_path / "out", CurateConfig(preset="paper"), progress=False)
     assert not (tmp_path / "out").exists()
-    res = curate(repo, root, "local/o", tmp_path / "out", CurateConfig(on_bad_pair="skip"), progress=False)
+    res = curate(repo, root, "local/o", tmp_path / "out", CurateConfig(preset="paper", on_bad_pair="skip"),
+                 progress=False)
     assert res.summary["skipped_pairs"] and res.summary["skipped_pairs"][0]["pair_id"] == 2
     assert "pair 2" in (tmp_path / "out" / "report" / "summary.md").read_text()
 

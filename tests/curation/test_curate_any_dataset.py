@@ -45,7 +45,7 @@ def _arrays(root):
 def test_forks_equal_the_core_and_output_loads(state_only, tmp_path):
     root, truth = state_only
     out = tmp_path / "out"
-    res = curate(REPO, root, "local/out", out, CurateConfig(), progress=False)
+    res = curate(REPO, root, "local/out", out, CurateConfig(preset="paper"), progress=False)
     table = res.table
     assert res.summary["labels"]["source"] == "next.success"
     assert res.summary["pairing"] == "initial states"
@@ -128,14 +128,15 @@ def test_nearest_pairing_shares_a_success(state_only, tmp_path):
 def test_miner_knobs_and_the_short_pair_error(tmp_path):
     root = tmp_path / "long"
     write_plain_lerobot_dataset(root, REPO, pairs=2, seed=6, lengths=(140, 160))
-    res = curate(REPO, root, "local/out", tmp_path / "out", CurateConfig(chunk=50, future=12, min_prefix=20),
+    res = curate(REPO, root, "local/out", tmp_path / "out", CurateConfig(preset="paper", chunk=50, future=12, min_prefix=20),
                  progress=False)
     assert res.summary["miner"]["chunk"] == 50 and res.summary["miner"]["min_prefix"] == 20
     assert res.summary["config_hash"] == get_preset("paper", chunk=50, future=12, min_prefix=20).hash()
     assert res.summary["config_hash"] != get_preset("paper").hash()
     assert (res.table[res.table.role == "failure"].keep_len >= 20).all()
     with pytest.raises(ForkError, match="fewer than chunk \\+ future = 212"):
-        curate(REPO, root, "local/out", tmp_path / "out2", CurateConfig(chunk=200), progress=False)
+        curate(REPO, root, "local/out", tmp_path / "out2", CurateConfig(preset="paper", chunk=200),
+               progress=False)
 
 
 def test_cli_errors_are_one_line(state_only, tmp_path, capsys):

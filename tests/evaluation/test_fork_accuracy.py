@@ -69,7 +69,9 @@ def test_truth_choice_and_a_missing_command_fork(tmp_path):
     with pytest.raises(ForkError, match="--truth true_fork") as err:
         evaluate_forks("local/y", tmp_path / "old", progress=False)
     assert err.value.key == "command_fork" and err.value.episode is not None
-    assert len(evaluate_forks("local/y", tmp_path / "old", truth="true_fork", progress=False).per_pair) == 3 * 2
+    assert len(evaluate_forks("local/y", tmp_path / "old", presets=("paper",), truth="true_fork",
+                              progress=False).per_pair) == 3 * 2  # both alignments
+    assert len(evaluate_forks("local/y", tmp_path / "old", truth="true_fork", progress=False).per_pair) == 3  # auto: DTW
 
 
 @pytest.fixture(scope="module")

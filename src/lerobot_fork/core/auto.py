@@ -23,8 +23,8 @@ Per pair (failure f against its success s):
    smoothed over `smooth_width` frames. On the null, e > 1 happens on about (1 - quantile) of the frames.
 5. Detect: one-sided CUSUM S_i = max(0, S_(i-1) + e_i - 1). The height is the (1 - `false_alarm`) quantile of
    max_i S_i over the null pairs: at most that fraction of success-vs-success comparisons would be called
-   forked. The fork is the first frame of the first excursion that reaches the height; no alarm: the argmax
-   of e (fallback).
+   forked. The fork is the first frame of the first excursion that reaches the height; no alarm: the first
+   frame of the highest excursion (fallback).
 """
 
 from __future__ import annotations
@@ -206,16 +206,21 @@ def cusum_max(e):
 
 @numba.njit(cache=True)
 def cusum_alarm(e, height):
-    """-> (first frame of the first excursion of S = max(0, S + e - 1) above height, fallback)."""
+    """-> (first frame of the first excursion of S = max(0, S + e - 1) above height, False); without an alarm,
+    (first frame of the excursion that got highest, True): the likeliest fork of a failure that never left the
+    successes' range for long (a single frame with the largest e when S never left 0)."""
     s = 0.0
     start = 0
+    best, best_start = 0.0, int(np.argmax(e))
     for i in range(e.shape[0]):
         if s == 0.0:
             start = i
         s = max(0.0, s + e[i] - 1.0)
         if s > height:
             return start, False
-    return int(np.argmax(e)), True
+        if s > best:
+            best, best_start = s, start
+    return best_start, True
 
 
 @numba.njit(cache=True)
@@ -266,11 +271,10 @@ def calibrate(successes, dir_cols, disc_cols, config: AutoConfig = AutoConfig())
                              disc_cols, config.action_eps, config.tolerance, config.discrete_tolerance)[0]
              for k in range(len(obs))]
     allc = np.concatenate(comps)
-    unit = np.quantile(allc, config.quantile, axis=0)
-    unit[2] = max(unit[2], 0.5) if len(disc_cols) else 0.0
+    unit = np.maximum(np.quantile(allc, config.quantile, axis=0), 1e-9)  # identical successes: any difference counts
+    unit[2] = max(unit[2], 0.5) if len(disc_cols) else 0.0  # a zero unit leaves its component out
     if len(dir_cols) == 0:
         unit[0] = unit[1] = 0.0
-    unit[3] = max(unit[3], 1e-9)  # identical successes: any state difference diverges
     maxima = np.array([cusum_max(divergence(c, unit, config.smooth_width)) for c in comps])
     height = max(float(np.quantile(maxima, 1.0 - config.false_alarm, method="higher")), 1.0)
     return Calibration(obs_scale, act_scale, unit, height, len(obs), float(np.mean(maxima > height)),

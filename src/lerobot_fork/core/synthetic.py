@@ -3,21 +3,23 @@
 import numpy as np
 
 
-def planted_pair(rng, ts=120, fork=60, tf=None, dim=6, adim=3, noise=0.01, warp=0.0, jump=1.0):
+def planted_pair(rng, ts=120, fork=60, tf=None, dim=6, adim=3, noise=0.01, warp=0.0, jump=1.0, task=None, start=None):
     """A success and a failure that follow one smooth path until `fork` (in success time), then the failure
     acts differently (a constant action offset) and its state drifts away along that action.
 
     tf: failure length. The failure runs the shared path on its own clock u_f = linspace(0, 1, tf) ** (1 + warp)
     and forks where it reaches the success's progress at `fork`.
+    task: (basis [4, dim], adir [4, adim]) shared by the pairs of one task (None: drawn for this pair);
+    start: [dim] offset of this pair's initial state (both attempts), None for none.
     Returns obs_s [ts, dim], act_s [ts, adim], obs_f [tf, dim], act_f [tf, adim], true fork index in the failure.
     """
     tf = ts if tf is None else tf
-    basis = rng.normal(size=(4, dim))
-    adir = rng.normal(size=(4, adim))
+    basis, adir = (rng.normal(size=(4, dim)), rng.normal(size=(4, adim))) if task is None else task
+    shift = np.zeros(dim) if start is None else np.asarray(start)
 
     def path(u):  # u in [0, 1], smooth
         feats = np.stack([np.sin(3 * u), np.cos(2 * u), u, u ** 2], -1)
-        return feats @ basis, feats @ adir
+        return feats @ basis + shift, feats @ adir
 
     us = np.linspace(0, 1, ts)
     obs_s, act_s = path(us)
@@ -38,3 +40,19 @@ def planted_pair(rng, ts=120, fork=60, tf=None, dim=6, adim=3, noise=0.01, warp=
     act_s = act_s + noise * rng.normal(size=act_s.shape)
     act_f = act_f + noise * rng.normal(size=act_f.shape)
     return obs_s, act_s, obs_f, act_f, f_fork
+
+
+def planted_task(rng, pairs=12, dim=6, adim=3, lengths=(90, 130), fork_range=(0.3, 0.7), noise=0.01, warp=0.2,
+                 jump=1.0, start_spread=0.05):
+    """`pairs` planted pairs of one task (one shared path), as a dataset of paired attempts: each pair starts from
+    its own offset (normal, std start_spread), has its own lengths, fork (a fraction of the success) and time
+    warp of the failure in [-warp, warp]. Returns [(obs_s, act_s, obs_f, act_f, fork), ...]."""
+    task = (rng.normal(size=(4, dim)), rng.normal(size=(4, adim)))
+    out = []
+    for _ in range(pairs):
+        ts = int(rng.integers(lengths[0], lengths[1] + 1))
+        tf = int(rng.integers(lengths[0], lengths[1] + 1))
+        fork = int(ts * rng.uniform(*fork_range))
+        out.append(planted_pair(rng, ts, fork, tf, dim, adim, noise, float(rng.uniform(-warp, warp)), jump, task,
+                                start_spread * rng.normal(size=dim)))
+    return out

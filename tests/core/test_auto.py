@@ -1,0 +1,122 @@
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from lerobot_fork.core import get_preset
+from lerobot_fork.core.auto import AutoConfig, calibrate, cusum_alarm
+from lerobot_fork.core.detectors import mine, mine_auto
+from lerobot_fork.core.synthetic import planted_task
+from lerobot_fork.errors import ForkError
+
+
+def _errors(pairs, config=AutoConfig(), **kw):
+    batch = mine_auto([p[:4] for p in pairs], config, **kw)
+    return batch, np.array([int(batch.tau_f[k]) - p[4] for k, p in enumerate(pairs)])
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    seed=st.integers(0, 10_000),
+    pairs=st.integers(4, 14),
+    lo=st.integers(60, 120),
+    span=st.integers(0, 60),
+    warp=st.floats(0.0, 0.3),
+    noise=st.floats(0.0, 0.03),
+    jump=st.floats(1.0, 3.0),
+    log_scale=st.floats(-3, 3),
+    width=st.sampled_from([1, 3, 5]),
+)
+def test_planted_forks_are_never_late(seed, pairs, lo, span, warp, noise, jump, log_scale, width):
+    # any scale of the data (units), any length and warp: a fork that changes the action by more than the
+    # successes disagree (jump >= 1, actions of size ~1-2, noise <= 0.03) is never dated more than 2 + half the
+    # smoothing width after the planted one (it may be early: a noise excursion just before it). Fainter forks
+    # (jump ~0.3, as large as two successes differ) can be found late: they only stand out once the state drifts.
+    rng = np.random.default_rng(seed)
+    task = planted_task(rng, pairs=pairs, lengths=(lo, lo + span), noise=noise, warp=warp, jump=jump)
+    scale = 10.0 ** log_scale
+    task = [(os_ * scale, as_ * scale, of_ * scale, af_ * scale, f) for os_, as_, of_, af_, f in task]
+    _, err = _errors(task, AutoConfig(smooth_width=width))
+    assert err.max() <= 2 + width // 2, err
+
+
+def test_planted_forks_are_found_at_their_step():
+    errs = np.concatenate([_errors(planted_task(np.random.default_rng(s), pairs=10))[1] for s in range(10)])
+    assert np.median(np.abs(errs)) == 0 and np.mean(np.abs(errs) <= 8) >= 0.97
+
+
+def test_identical_successes_give_no_false_fork():
+    rng = np.random.default_rng(3)
+    obs_s, act_s, *_ = planted_task(rng, pairs=1)[0]
+    pairs = [(obs_s, act_s, obs_s.copy(), act_s.copy()) for _ in range(5)]
+    batch = mine_auto(pairs, successes=[(obs_s, act_s)] * 5)
+    assert batch.fallback.all() and (batch.flat["score"] == 0).all()
+    assert batch.calibration.null_alarm_rate == 0.0
+    # and a failure that does leave them is found at its step
+    af = act_s.copy()
+    af[40:, 0] += 0.5
+    assert mine_auto([(obs_s, act_s, obs_s, af)], successes=[(obs_s, act_s)] * 5).tau_f[0] == 40
+
+
+def test_units_of_one_column_do_not_move_a_fork():
+    pairs = planted_task(np.random.default_rng(7), pairs=12, noise=0.02, jump=0.5)
+    base, _ = _errors(pairs)
+    for col, side in ((0, "obs"), (2, "obs"), (1, "act")):
+        k = 0 if side == "obs" else 1
+        scaled = []
+        for p in pairs:
+            p = [x.copy() for x in p[:4]] + [p[4]]
+            p[k][:, col] *= 1000.0  # metres -> millimetres in one column of both attempts
+            p[k + 2][:, col] *= 1000.0
+            scaled.append(tuple(p))
+        moved, _ = _errors(scaled)
+        np.testing.assert_array_equal(moved.tau_f, base.tau_f)
+
+
+def test_roles_and_calibration_choices():
+    pairs = planted_task(np.random.default_rng(1), pairs=8)
+    arrays = [p[:4] for p in pairs]
+    # the pairs' own successes are the default null; passing them gives the same forks
+    a = mine_auto(arrays)
+    b = mine_auto(arrays, successes=[(p[0], p[1]) for p in arrays])
+    np.testing.assert_array_equal(a.tau_f, b.tau_f)
+    # a calibration can be reused, and `mine` dispatches on the config
+    c = mine(arrays, get_preset("auto"), calibration=a.calibration)
+    np.testing.assert_array_equal(a.tau_f, c.tau_f)
+    assert c.config.hash() == AutoConfig().hash() != AutoConfig(quantile=0.9).hash()
+    assert (c.keep_len == np.minimum(c.tf, np.maximum(12, c.tau_f))).all()
+    with pytest.raises(ForkError, match="at least 2 successful"):
+        mine_auto(arrays[:1])
+    with pytest.raises(ForkError, match="both continuous and discrete"):
+        mine_auto(arrays, continuous_actions=(0, 1), discrete_actions=(1,))
+    with pytest.raises(ForkError, match="not among the 3 action columns"):
+        mine_auto(arrays, discrete_actions=(5,))
+    with pytest.raises(ForkError, match="quantile"):
+        AutoConfig(quantile=1.0)
+
+
+def test_cusum_alarm_dates_the_excursion_start():
+    e = np.array([0.0, 2.0, 0.0, 0.0, 1.5, 3.0, 3.0, 0.0])
+    assert cusum_alarm(e, 2.5) == (4, False)  # the 1-frame excursion at 1 is forgiven
+    assert cusum_alarm(e, 100.0) == (4, True)  # no alarm: the start of the highest excursion
+
+
+def test_calibration_height_bounds_the_null_alarm_rate():
+    pairs = planted_task(np.random.default_rng(5), pairs=14, noise=0.03)
+    for fa in (0.1, 0.2, 0.4):
+        cal = calibrate([(p[0], p[1]) for p in pairs], [0, 1, 2], [], AutoConfig(false_alarm=fa))
+        assert cal.null_alarm_rate <= fa and cal.height >= 1.0
+
+
+def test_paper_preset_is_bit_identical_to_before_the_auto_detector():
+    # golden file written by the code of commit 014c0a1 (scripts/dev/paper_golden.py)
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).parents[2] / "scripts" / "dev"))
+    from paper_golden import paper_forks
+
+    golden = json.loads((Path(__file__).parent / "data" / "paper_sample_golden.json").read_text())
+    assert paper_forks() == golden
