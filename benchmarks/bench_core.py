@@ -3,6 +3,8 @@
 Prints pairs/s for time and DTW alignment, and, on the same pairs in the same run, tslearn's dtw_path
 (Sakoe-Chiba, same radius) as a ratio against our DTW (alignment plus the whole miner).
 Targets (issue 2): >= 20,000 pairs/s with time alignment; DTW with its path no slower than tslearn's dtw_path.
+The auto detector (issue 13, the default): >= 5,000 pairs/s on one core, on pairs of one task (`planted_task`,
+its null needs successes that do the same thing), calibration on the pairs' successes timed apart.
 
     .venv/bin/python benchmarks/bench_core.py --pairs 5000
 """
@@ -18,7 +20,8 @@ os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 import numpy as np
 
 from lerobot_fork.core import MinerConfig, mine_packed, mine_pairs
-from lerobot_fork.core.synthetic import planted_pair
+from lerobot_fork.core.detectors import mine_auto
+from lerobot_fork.core.synthetic import planted_pair, planted_task
 
 
 def make_pairs(n, seed=0):
@@ -58,6 +61,13 @@ def main():
     print(f"time alignment, packed arrays (mine_packed): {args.pairs / t_packed:10.0f} pairs/s   (target >= 20,000)")
     print(f"time alignment, list of pairs (mine_pairs):  {args.pairs / t_time:10.0f} pairs/s   (packs, then the same)")
     print(f"dtw alignment,  list of pairs (mine_pairs):  {args.pairs / t_dtw:10.0f} pairs/s   (whole miner, radius 25)")
+    task = [p[:4] for p in planted_task(np.random.default_rng(1), pairs=args.pairs, dim=23, adim=7,
+                                        lengths=(100, 150), noise=0.01)]
+    cal = mine_auto(task[:50]).calibration  # compile
+    t_cal = best_of(lambda: mine_auto(task[:200], calibration=None), 1)
+    t_auto = best_of(lambda: mine_auto(task, calibration=cal), args.repeats)
+    print(f"auto detector, list of pairs (mine_auto):   {args.pairs / t_auto:10.0f} pairs/s   (target >= 5,000; "
+          f"calibrated once; calibrating on 200 successes + mining 200 pairs: {t_cal:.2f} s)")
     try:
         from tslearn.metrics import dtw_path
     except ImportError:
