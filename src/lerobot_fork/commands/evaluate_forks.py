@@ -37,6 +37,50 @@ def run(args) -> int:
                             device=args.device, quaternion_continuity=not args.no_quaternion_continuity,
                             truth=args.truth)
     out = write_fork_accuracy(result, args.out)
+    write_record(out / "record.json", args)
     print((out / "summary.md").read_text())
     print(f"tables and plot: {out}")
     return 0
+
+
+def write_record(path: Path, args) -> None:
+    """What made the tables: the command, the code revision, every preset's config and hash, the dataset's source
+    file (sha256) and the generator settings stored in it (when the file is at hand)."""
+    import json
+    import os
+    import sys
+
+    from lerobot_fork.core.config import get_preset
+    from lerobot_fork.datasets.sidecar import read_sidecar
+    from lerobot_fork.provenance import code_revision
+
+    source = read_sidecar(args.root)["source"]
+    record = {"command": ["lerobot-fork", *sys.argv[1:]], "code_revision": code_revision(),
+              "dataset": {"repo_id": args.repo_id, "source_file": source.get("file"),
+                          "source_sha256": source.get("sha256"), "adapter": source.get("adapter"),
+                          "generator": _generator_settings(source.get("file"))},
+              "truth": args.truth, "space": args.space, "aligns": args.align,
+              "quaternion_continuity": not args.no_quaternion_continuity,
+              "presets": {name: {"config": get_preset(name).to_dict(), "hash": get_preset(name).hash()}
+                          for name in args.presets}}
+    partial = path.with_name(path.name + ".partial")
+    partial.write_text(json.dumps(record, indent=1, default=str) + "\n")
+    os.replace(partial, path)
+
+
+def _generator_settings(file) -> dict | None:
+    import json
+
+    import h5py
+
+    from lerobot_fork.sim.robomimic_file import GENERATOR_ATTR, REVISION_ATTR
+
+    try:
+        with h5py.File(file, "r") as f:
+            attrs = f["data"].attrs
+            out = json.loads(attrs[GENERATOR_ATTR]) if GENERATOR_ATTR in attrs else None
+            if out is not None and REVISION_ATTR in attrs:
+                out["code_revision"] = json.loads(attrs[REVISION_ATTR])
+            return out
+    except (OSError, KeyError, TypeError, ValueError):
+        return None  # the source file is not at hand (or not ours): its sha256 above still names it

@@ -22,6 +22,8 @@ import re
 import h5py
 import numpy as np
 
+from lerobot_fork.provenance import code_revision
+
 PAIR_ID_ATTR = "lerobot_fork_pair_id"
 ROLE_ATTR = "lerobot_fork_role"
 TRUE_FORK_ATTR = "lerobot_fork_true_fork"
@@ -29,6 +31,7 @@ COMMAND_FORK_ATTR = "lerobot_fork_command_fork"
 FAILURE_MODE_ATTR = "lerobot_fork_failure_mode"
 GENERATOR_ATTR = "lerobot_fork_generator"
 TIMING_ATTR = "lerobot_fork_generator_timing"  # wall-clock figures, kept apart so GENERATOR_ATTR is reproducible
+REVISION_ATTR = "lerobot_fork_code_revision"  # provenance.code_revision() of the code that wrote the file
 
 
 def demo_name(index: int) -> str:
@@ -100,6 +103,7 @@ def write_header(f: h5py.File, *, env_args: dict, total: int, generator: dict, t
     data.attrs["env_args"] = json.dumps(env_args)
     data.attrs["total"] = int(total)
     data.attrs[GENERATOR_ATTR] = json.dumps(generator, sort_keys=True)
+    data.attrs[REVISION_ATTR] = json.dumps(code_revision(), sort_keys=True)
     if timing is not None:
         data.attrs[TIMING_ATTR] = json.dumps(timing, sort_keys=True)
 

@@ -1,0 +1,38 @@
+#!/usr/bin/env bash
+# Fork accuracy of the default detector (auto) beside action_cusum_can, action_onset_can and paper on the
+# development and test files of issue 13: generates and converts each file when it is missing (outputs/, about
+# 2-5 min per 100 pairs on 2 cores), runs evaluate-forks into docs/results/acc_auto_<file>/ (tables, plot,
+# record.json with the code revision), then rebuilds docs/results/acc_auto.md.
+#   bash scripts/fork_accuracy_auto.sh
+set -euo pipefail
+cd "$(dirname "$0")/.."
+export HF_HUB_OFFLINE=1 MUJOCO_GL=egl PYOPENGL_PLATFORM=egl
+LF=.venv/bin/lerobot-fork
+SCRIPTED=toss,drop,wrong_bin,miss
+OPERATOR=toss,knock,dropback,hesitate
+run() {  # name family seed modes
+  local name=$1 family=$2 seed=$3 modes=$4 hdf5=outputs/gen/$1.hdf5 ds=outputs/ds/$1
+  if [ ! -f "$hdf5" ]; then
+    $LF generate can-paired --family "$family" --pairs 100 --seed "$seed" --failure-modes "$modes" \
+      --out "$hdf5" --workers 2 > "outputs/gen/$name.json"
+  fi
+  [ -d "$ds" ] || $LF convert robomimic --hdf5 "$hdf5" --repo-id "local/$name" --root "$ds" > /dev/null
+  $LF evaluate-forks --repo-id "local/$name" --root "$ds" --presets auto action_cusum_can action_onset_can paper \
+    --align time dtw --out "docs/results/acc_auto_$name" > /dev/null
+  echo "done $name"
+}
+mkdir -p outputs/gen outputs/ds
+run scripted_mixed_s0 scripted 0 $SCRIPTED   # development
+run scripted_toss_s1 scripted 1 toss         # development
+run scripted_mixed_s2 scripted 2 $SCRIPTED   # test
+run scripted_mixed_s3 scripted 3 $SCRIPTED   # test
+run operator_mixed_s23 operator 23 $OPERATOR # test (second demonstrator family)
+# operator seed 20 was made by the first operator version (its style ranges are in the file's generator
+# settings); this revision cannot make it again, so it is evaluated only where that file is at hand.
+if [ -d outputs/ds/operator_mixed_s20 ]; then
+  $LF evaluate-forks --repo-id local/operator_mixed_s20 --root outputs/ds/operator_mixed_s20 \
+    --presets auto action_cusum_can action_onset_can paper --align time dtw \
+    --out docs/results/acc_auto_operator_mixed_s20 > /dev/null
+fi
+.venv/bin/python scripts/fork_accuracy_tables.py > /dev/null
+echo "docs/results/acc_auto.md rebuilt"

@@ -1,0 +1,42 @@
+import json
+import subprocess
+import sys
+
+from lerobot_fork.provenance import code_revision, source_sha256
+
+
+def test_code_revision_names_the_checkout_and_the_source():
+    rev = code_revision()
+    assert set(rev) == {"git_commit", "dirty", "package_version", "source_sha256"}
+    assert rev["source_sha256"] == source_sha256() and len(rev["source_sha256"]) == 64
+    head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True)
+    if head.returncode == 0:  # tests run from a checkout: the commit is the checkout's
+        assert rev["git_commit"] == head.stdout.strip() and isinstance(rev["dirty"], bool)
+
+
+def test_evaluate_forks_writes_a_record_of_what_made_its_tables(tmp_path):
+    from lerobot_fork.data import CAN_PAIRED_SAMPLE
+    from lerobot_fork.datasets.robomimic_convert import convert_robomimic
+
+    convert_robomimic(CAN_PAIRED_SAMPLE, "local/s", tmp_path / "ds")
+    out = tmp_path / "acc"
+    cmd = [sys.executable, "-m", "lerobot_fork.cli", "evaluate-forks", "--repo-id", "local/s", "--root",
+           str(tmp_path / "ds"), "--presets", "auto", "paper", "--out", str(out)]
+    done = subprocess.run(cmd, capture_output=True, text=True, env={"HF_HUB_OFFLINE": "1", "PATH": ""})
+    assert done.returncode == 0, done.stderr[-2000:]
+    record = json.loads((out / "record.json").read_text())
+    assert record["command"][1:3] == ["evaluate-forks", "--repo-id"]
+    assert record["code_revision"]["source_sha256"] == source_sha256()
+    assert set(record["presets"]) == {"auto", "paper"} and record["presets"]["auto"]["config"]["detector"] == "auto"
+    assert len(record["dataset"]["source_sha256"]) == 64
+
+
+def test_generated_files_carry_the_code_revision(tmp_path):
+    import h5py
+
+    from lerobot_fork.sim.robomimic_file import REVISION_ATTR, write_header
+
+    with h5py.File(tmp_path / "x.hdf5", "w") as f:
+        write_header(f, env_args={"env_name": "PickPlaceCan"}, total=0, generator={"seed": 0})
+    with h5py.File(tmp_path / "x.hdf5", "r") as f:
+        assert json.loads(f["data"].attrs[REVISION_ATTR]) == code_revision()
