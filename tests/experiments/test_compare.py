@@ -21,17 +21,19 @@ def _compare():
     return module
 
 
-def fake_sweep(folder: Path, results: dict, sha="abc", **changes):
+def fake_sweep(folder: Path, results: dict, sha="abc", flat=False, **changes):
+    """flat: runs/<id>.json as in a committed results folder, else runs/<id>/result.json as a live sweep writes."""
     cfg = SweepConfig(**{"repo_id": "local/x", "root": "data", "out": str(folder), "methods": tuple(results),
                          **changes})
     (folder / "runs").mkdir(parents=True)
     (folder / "sweep_config.json").write_text(json.dumps(dataclasses.asdict(cfg)))
     for method, successes in results.items():
         for seed, s in enumerate(successes):
-            run = folder / "runs" / f"n80_s{seed}_{method}"
-            run.mkdir()
-            (run / "result.json").write_text(json.dumps({
-                "run_id": run.name, "method": method, "split_seed": seed, "train_pairs": 80, "success": s,
+            rid = f"n80_s{seed}_{method}"
+            path = folder / "runs" / (f"{rid}.json" if flat else f"{rid}/result.json")
+            path.parent.mkdir(exist_ok=True)
+            path.write_text(json.dumps({
+                "run_id": rid, "method": method, "split_seed": seed, "train_pairs": 80, "success": s,
                 "rollouts": 50, "source_dataset_sha256": sha}))
 
 
@@ -43,6 +45,14 @@ def test_merge_renames_and_pairs_by_seed(tmp_path):
     assert "CoP-prefix[aoc]" in text and (tmp_path / "c" / "fig1_success_per_method.png").exists()
     p = stats.ttest_rel([0.9, 0.95, 0.9], [0.4, 0.5, 0.6]).pvalue
     assert f"{p:.3f}" in text
+
+
+def test_merge_reads_committed_results_folders(tmp_path):
+    fake_sweep(tmp_path / "main", {"BC-all": [0.4, 0.5, 0.6]}, flat=True)
+    fake_sweep(tmp_path / "extra", {"CoP-prefix": [0.9, 0.95, 0.9]}, preset="action_onset_can")
+    _compare().main([str(tmp_path / "main"), f"{tmp_path / 'extra'}=CoP", "--out", str(tmp_path / "c")])
+    p = stats.ttest_rel([0.9, 0.95, 0.9], [0.4, 0.5, 0.6]).pvalue
+    assert f"| CoP - BC-all | 3 | 0.917 | 0.500 | 0.417 | {p:.3f} |" in (tmp_path / "c" / "results.md").read_text()
 
 
 def test_merge_refuses_sweeps_that_are_not_paired(tmp_path):

@@ -55,3 +55,27 @@ def test_resume_refuses_a_different_config(tmp_path):
     (out / "sweep_config.json").write_text(json.dumps(json.loads(json.dumps(__import__("dataclasses").asdict(a)))))
     with pytest.raises(ForkError, match=r"another config \(differs in \['steps'\]\)"):
         run_sweep(SweepConfig(repo_id="local/x", root=str(tmp_path / "data"), out=str(out), steps=20))
+
+
+def _record(rid, method, seed, success):
+    return {"run_id": rid, "method": method, "split_seed": seed, "train_pairs": 80, "success": success,
+            "rollouts": 50, "curated": {"kept_fraction_of_failed": 0.4}}
+
+
+def test_read_runs_reads_both_layouts_and_refuses_a_run_recorded_twice(tmp_path):
+    from lerobot_fork.errors import ForkError
+    from lerobot_fork.experiments.lowdim_sweep import collect_runs, read_runs
+
+    runs = tmp_path / "runs"
+    (runs / "n80_s1_A").mkdir(parents=True)
+    (runs / "n80_s1_A" / "result.json").write_text(json.dumps(_record("n80_s1_A", "A", 1, 0.9)))  # a live sweep
+    (runs / "n80_s2_A").mkdir()
+    (runs / "n80_s2_A" / "result.partial").write_text("{")  # an unfinished run: not a record
+    (runs / "n80_s0_A.json").write_text(json.dumps(_record("n80_s0_A", "A", 0, 0.8)))  # a committed folder
+    assert [r["run_id"] for r in read_runs(tmp_path)] == ["n80_s0_A", "n80_s1_A"]
+    frame = collect_runs(tmp_path)
+    assert list(frame.success) == [0.8, 0.9] and list(frame.kept_fraction_of_failed) == [0.4, 0.4]
+    assert read_runs(tmp_path / "empty") == [] and collect_runs(tmp_path / "empty").empty
+    (runs / "n80_s1_A.json").write_text(json.dumps(_record("n80_s1_A", "A", 1, 0.9)))
+    with pytest.raises(ForkError, match="n80_s1_A is recorded twice"):
+        read_runs(tmp_path)

@@ -4,7 +4,8 @@ with our plugins), evaluate closed-loop success in robosuite, and write the pape
 
 Each run lives in `<out>/runs/<run_id>/` and is finished when its `result.json` exists; a killed sweep resumes
 by skipping finished runs and restarting unfinished ones from scratch. Every result records the run's config,
-seeds, the curated dataset's hash and the lerobot-fork version.
+seeds, the curated dataset's hash and the lerobot-fork version. A committed results folder keeps only the
+records, flattened to `runs/<run_id>.json`; `read_runs` reads both layouts.
 """
 
 from __future__ import annotations
@@ -228,44 +229,80 @@ def run_sweep(cfg: SweepConfig, log=print) -> pd.DataFrame:
     return collect_runs(out)
 
 
-def collect_runs(out: Path) -> pd.DataFrame:
-    rows = []
-    for p in sorted((Path(out) / "runs").glob("*/result.json")):
+def read_runs(out: Path) -> list[dict]:
+    """The run records of a sweep folder, sorted by run id: `runs/<id>/result.json` (a live sweep) and
+    `runs/<id>.json` (a committed results folder). A run id found in both layouts is an error."""
+    runs = Path(out) / "runs"
+    paths = sorted(runs.glob("*/result.json")) + sorted(runs.glob("*.json"))
+    records = {}
+    for p in paths:
         r = json.loads(p.read_text())
-        rows.append({k: r[k] for k in ("run_id", "method", "split_seed", "train_pairs", "success", "rollouts")})
-    return pd.DataFrame(rows)
+        if r["run_id"] in records:
+            raise ForkError(f"run {r['run_id']} is recorded twice (runs/<id>.json and runs/<id>/result.json)", file=p)
+        records[r["run_id"]] = r
+    return [records[k] for k in sorted(records)]
 
 
-def write_outputs(cfg: SweepConfig) -> None:
-    """results.md / .csv, paired.md / .csv and the figures, from every finished run so far."""
+RUN_COLUMNS = ["run_id", "method", "split_seed", "train_pairs", "success", "rollouts"]  # runs.csv
+
+
+def runs_frame(records: list[dict]) -> pd.DataFrame:
+    """One row per run: RUN_COLUMNS and the curated dataset's kept fraction of failed transitions."""
+    rows = [{**{k: r[k] for k in RUN_COLUMNS},
+             "kept_fraction_of_failed": r.get("curated", {}).get("kept_fraction_of_failed", float("nan"))}
+            for r in records]
+    return pd.DataFrame(rows, columns=[*RUN_COLUMNS, "kept_fraction_of_failed"])
+
+
+def collect_runs(out: Path) -> pd.DataFrame:
+    return runs_frame(read_runs(out))
+
+
+def learning_curves(records: list[dict]) -> pd.DataFrame:
+    """One row per checkpoint of every run with a learning curve: method, run_id, step, rollouts, success."""
+    return pd.DataFrame([{"method": r["method"], "run_id": r["run_id"], **c}
+                         for r in records for c in r.get("learning_curve", [])])
+
+
+def sweep_comparisons(methods) -> list[tuple[str, str]]:
+    """The paper's paired comparisons (COMPARISONS) between methods of this sweep."""
+    return [(a, b) for a, b in COMPARISONS if a in methods and b in methods]
+
+
+def sweep_outputs(records: list[dict], methods) -> tuple[dict[str, str], list[tuple]]:
+    """The tables of a sweep, {file name: text}, and its figures, [(file name, plot function, data)]:
+    results.md / .csv, paired.csv, runs.csv, learning_curve.csv, Fig. 1, Fig. 2 (several train-pair counts)
+    and the learning curve."""
     from lerobot_fork.experiments.figures import (
         plot_learning_curve,
         plot_success_per_method,
         plot_success_vs_pairs,
     )
-    from lerobot_fork.experiments.stats import paired_comparisons, results_table, to_markdown
+    from lerobot_fork.experiments.stats import paired_comparisons, results_markdown, results_table
 
-    out = Path(cfg.out)
-    runs = collect_runs(out)
-    if runs.empty:
-        return
+    runs = runs_frame(records)
     table = results_table(runs)
-    comps = [(a, b) for a, b in COMPARISONS if a in cfg.methods and b in cfg.methods]
-    paired = paired_comparisons(runs, comps)
-    runs.to_csv(out / "runs.csv", index=False)
-    table.to_csv(out / "results.csv", index=False)
-    paired.to_csv(out / "paired.csv", index=False)
-    (out / "results.md").write_text("# Closed-loop success per method\n\n" + to_markdown(table) +
-                                    "\n# Paired comparisons (two-sided paired t-test on seed-level success)\n\n" +
-                                    to_markdown(paired))
-    plot_success_per_method(runs, out / "fig1_success_per_method.png")
+    paired = paired_comparisons(runs, sweep_comparisons(methods))
+    texts = {"runs.csv": runs[RUN_COLUMNS].to_csv(index=False), "results.csv": table.to_csv(index=False),
+             "paired.csv": paired.to_csv(index=False), "results.md": results_markdown(table, paired)}
+    figures = [("fig1_success_per_method.png", plot_success_per_method, runs)]
     if runs.train_pairs.nunique() > 1:
-        plot_success_vs_pairs(table, out / "fig2_success_vs_train_pairs.png")
-    curves = []
-    for p in sorted((out / "runs").glob("*/result.json")):
-        r = json.loads(p.read_text())
-        curves += [{"method": r["method"], "run_id": r["run_id"], **c} for c in r.get("learning_curve", [])]
-    if curves:
-        frame = pd.DataFrame(curves)
-        frame.to_csv(out / "learning_curve.csv", index=False)
-        plot_learning_curve(frame, out / "learning_curve.png")
+        figures.append(("fig2_success_vs_train_pairs.png", plot_success_vs_pairs, table))
+    curves = learning_curves(records)
+    if not curves.empty:
+        texts["learning_curve.csv"] = curves.to_csv(index=False)
+        figures.append(("learning_curve.png", plot_learning_curve, curves))
+    return texts, figures
+
+
+def write_outputs(cfg: SweepConfig) -> None:
+    """results.md / .csv, paired.csv, runs.csv and the figures, from every finished run so far."""
+    out = Path(cfg.out)
+    records = read_runs(out)
+    if not records:
+        return
+    texts, figures = sweep_outputs(records, cfg.methods)
+    for name, text in texts.items():
+        (out / name).write_text(text)
+    for name, plot, data in figures:
+        plot(data, out / name)

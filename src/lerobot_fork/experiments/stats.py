@@ -73,3 +73,9 @@ def to_markdown(frame: pd.DataFrame, floatfmt: str = ".3f") -> str:
                 cells.append(str(v))
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
+
+
+def results_markdown(table: pd.DataFrame, paired: pd.DataFrame) -> str:
+    """results.md: the per-method table and the paired comparisons."""
+    return ("# Closed-loop success per method\n\n" + to_markdown(table) +
+            "\n# Paired comparisons (two-sided paired t-test on seed-level success)\n\n" + to_markdown(paired))
