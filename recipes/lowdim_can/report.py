@@ -13,7 +13,9 @@ figures (PNG) are regenerated without --check and never compared.
 from __future__ import annotations
 
 import argparse
+import sys
 
+from lerobot_fork.errors import ForkError
 from lerobot_fork.experiments.results_folder import check_folder, write_folder
 
 
@@ -34,4 +36,8 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    try:
+        raise SystemExit(main())
+    except ForkError as e:  # bad input: one line, exit 2 (as lerobot-fork does)
+        print(f"error: {e}", file=sys.stderr)
+        raise SystemExit(2) from None
