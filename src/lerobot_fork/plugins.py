@@ -10,8 +10,9 @@ config, or pass `--policy.discover_packages_path=lerobot_fork.policies` and
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 
 
 def register_plugins() -> None:
@@ -20,20 +21,24 @@ def register_plugins() -> None:
     import lerobot_fork.policies.bc_rnn_gmm  # noqa: F401  (PreTrainedConfig "bc_rnn_gmm")
 
 
-def use_cached_window_queries() -> None:
-    """Make LeRobot datasets gather delta-timestamp windows from in-memory column tensors.
+@contextlib.contextmanager
+def cached_window_queries() -> Iterator[None]:
+    """Inside this block, LeRobot datasets gather the delta-timestamp windows of low-dim features from in-memory
+    column tensors; on leaving it, lerobot's own `DatasetReader._query_hf_dataset` is back (also on an error).
 
     lerobot 0.6.1's `DatasetReader._query_hf_dataset` reads every window through the Arrow table, about
     1 ms per key and item: a batch of 100 ten-frame low-dim windows costs ~0.4 s, ten times BC-RNN-GMM's
-    update. The patched method builds, per reader and key, one tensor of the whole column (the same
-    per-row tensors stacked once) and indexes it: the same values, dtypes and shapes. Video keys and
-    anything unexpected go through the original method. Idempotent.
+    update. The patched method builds, per reader and low-dim key, one tensor of the whole column (the same
+    per-row tensors stacked once) and indexes it: the same values, dtypes and shapes. Image, video and string
+    features are never cached (a decoded image column would not fit in memory): they, and a column that does
+    not stack, go through lerobot's own method. Nested blocks install the patch once.
     """
     import torch
     from lerobot.datasets.dataset_reader import DatasetReader
 
-    original = DatasetReader._query_hf_dataset
-    if getattr(original, "_lerobot_fork_cached", False):
+    original = DatasetReader.__dict__["_query_hf_dataset"]
+    if getattr(original, "_lerobot_fork_cached", False):  # an outer block installed it and will restore it
+        yield
         return
 
     def query(self, query_indices: dict[str, list[int]]) -> dict:
@@ -45,11 +50,14 @@ def use_cached_window_queries() -> None:
         for key, q_idx in query_indices.items():
             if key in self._meta.video_keys:
                 continue
+            if not _is_low_dim(self._meta.features.get(key)):
+                rest[key] = q_idx
+                continue
             if key not in columns:
                 try:
                     columns[key] = torch.stack(hf[key][list(range(len(hf)))])  # [N, ...]
                 except (KeyError, TypeError, IndexError, RuntimeError):
-                    columns[key] = None
+                    columns[key] = None  # lerobot's own method reads it
             if columns[key] is None:
                 rest[key] = q_idx
                 continue
@@ -64,8 +72,16 @@ def use_cached_window_queries() -> None:
         return result
 
     query._lerobot_fork_cached = True
-    query._lerobot_fork_original = original
     DatasetReader._query_hf_dataset = query
+    try:
+        yield
+    finally:
+        DatasetReader._query_hf_dataset = original
+
+
+def _is_low_dim(feature: dict | None) -> bool:
+    """A feature whose column the cached queries may hold in memory: numbers, not images, videos or strings."""
+    return feature is not None and feature.get("dtype") not in ("image", "video", "string")
 
 
 def add_forwarded_arguments(parser: argparse.ArgumentParser, program: str) -> None:
@@ -83,15 +99,14 @@ def add_forwarded_arguments(parser: argparse.ArgumentParser, program: str) -> No
 def run_lerobot_entry(
     program: str, main: Callable[[], object], args: list[str], *, cached_windows: bool = True
 ) -> int:
-    """Run `main`, a LeRobot entry point reading sys.argv, as `program ARGS` after `register_plugins()`
-    (and `use_cached_window_queries()` unless `cached_windows` is False)."""
+    """Run `main`, a LeRobot entry point reading sys.argv, as `program ARGS` after `register_plugins()`, inside
+    `cached_window_queries()` unless `cached_windows` is False; sys.argv and lerobot's method are restored after."""
     register_plugins()
-    if cached_windows:
-        use_cached_window_queries()
     saved = sys.argv
     sys.argv = [program, *args]
     try:
-        main()
+        with cached_window_queries() if cached_windows else contextlib.nullcontext():
+            main()
     finally:
         sys.argv = saved
     return 0

@@ -107,7 +107,9 @@ def test_lerobot_train_sees_only_kept_frames_padded_at_new_ends(source, tmp_path
 
 @pytest.mark.slow
 def test_filtered_training_wires_dataset_stats_and_sampler(source, tmp_path):
-    """Through the Python entry point: the session records what lerobot-train used; then the patch is undone."""
+    """Through the Python entry point: the session records what lerobot-train used; then both patches are undone
+    (the `lerobot_train` names and lerobot's own `DatasetReader._query_hf_dataset`)."""
+    from lerobot.datasets.dataset_reader import DatasetReader
     from lerobot.scripts import lerobot_train
 
     from lerobot_fork.curation.filter import FilteredDataset, FilteredEpisodeSampler
@@ -115,6 +117,8 @@ def test_filtered_training_wires_dataset_stats_and_sampler(source, tmp_path):
 
     root, table = source
     originals = lerobot_train.make_train_eval_datasets, lerobot_train.EpisodeAwareSampler
+    query = DatasetReader._query_hf_dataset
+    assert not getattr(query, "_lerobot_fork_cached", False)
     args = ["--dataset.repo_id=local/tiny", f"--dataset.root={root}", f"--output_dir={tmp_path / 'out'}",
             *[a for a in TINY_ACT if not a.startswith("--steps")], "--steps=1"]
     session = train_with_filter(args, table, drop_n_last_frames=5)
@@ -126,6 +130,7 @@ def test_filtered_training_wires_dataset_stats_and_sampler(source, tmp_path):
     assert session.samplers[0].shuffle and len(session.samplers[0]) == len(data) - 5 * 5
     assert int(data.meta.stats[ACTION]["count"][0]) == len(data)
     assert (lerobot_train.make_train_eval_datasets, lerobot_train.EpisodeAwareSampler) == originals
+    assert DatasetReader._query_hf_dataset is query
 
 
 def test_filtered_training_checks_options_before_training(source):

@@ -1,6 +1,6 @@
 """`lerobot-fork train ARGS`: LeRobot's `lerobot-train ARGS` with the bc_rnn_gmm policy and robosuite_can
 env registered, and delta-timestamp windows gathered from memory (`lerobot_fork.plugins.
-use_cached_window_queries`: same batches, ~10x less data time for low-dim sequence training).
+cached_window_queries`, for the run: same batches, ~10x less data time for low-dim sequence training).
 Example (robomimic's BC-RNN-GMM settings; the batch size is the trainer's):
 
     lerobot-fork train --dataset.repo_id=local/can --dataset.root=DIR --policy.type=bc_rnn_gmm \
