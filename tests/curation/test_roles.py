@@ -54,3 +54,12 @@ def test_overrides_and_their_errors(quat_dataset):
         column_roles(quat_dataset, state_keys=["observation.joints"])
     with pytest.raises(ForkError, match="index outside action"):
         column_roles(quat_dataset, discrete_action_columns=["action:7"])
+
+
+def test_docstring_examples():
+    import doctest
+
+    from lerobot_fork.curation import roles
+
+    result = doctest.testmod(roles)
+    assert result.attempted >= 5 and result.failed == 0

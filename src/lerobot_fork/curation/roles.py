@@ -200,6 +200,22 @@ def write_roles_file(root, *, quaternion_columns=(), discrete_action_columns=())
     return path
 
 
+def quaternion_starts(refs, dataset, keys, where) -> list[int]:
+    """'feature:index' (or plain index) starts of quaternion blocks -> checked starts in the concatenation of the
+    features `keys`; blocks of features outside `keys` are left out. `where` names the file the refs came from.
+
+    >>> class _Meta: features = {"observation.state": {"shape": [7]}, "observation.environment_state": {"shape": [4]}}
+    >>> class _Dataset: meta = _Meta()
+    >>> quaternion_starts(["observation.state:3", "observation.environment_state:0", "action:0"], _Dataset(),
+    ...                   ["observation.state", "observation.environment_state"], "roles.json")
+    [3, 7]
+    """
+    features = dataset.meta.features
+    starts = _columns(refs, keys, features, where, missing_ok=True)
+    _check_blocks(starts, sum(int(features[k]["shape"][0]) for k in keys), where)
+    return starts
+
+
 def _names(features, keys) -> list[str]:
     names = []
     for key in keys:
