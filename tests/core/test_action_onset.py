@@ -1,9 +1,9 @@
-"""The action-onset rule (selection "action_onset", presets action_onset / action_onset_can / action_cusum_can)."""
+"""The action-onset detector (core/action_onset.py, presets action_onset / action_onset_can / action_cusum_can)."""
 
 import numpy as np
 import pytest
 
-from lerobot_fork.core import MinerConfig, get_preset, mine_pair, mine_pairs
+from lerobot_fork.core import ActionOnsetConfig, MinerConfig, get_preset, mine_pair, mine_pairs
 from lerobot_fork.core.action_onset import behaviour_divergence, cusum_onset, onset_above_floor
 from lerobot_fork.core.align import dtw_ranges
 from lerobot_fork.core.config import PRESETS
@@ -144,14 +144,15 @@ def test_batch_equals_one_by_one_and_action_columns_are_checked():
     with pytest.raises(ForkError, match="action_dims"):
         mine_pairs(pairs, config.replace(action_dims=(0, 9)))
     with pytest.raises(ForkError, match="both"):
-        MinerConfig(action_dims=(0, 3), discrete_action_dims=(3,))
+        ActionOnsetConfig(action_dims=(0, 3), discrete_action_dims=(3,))
 
 
-def test_action_knobs_leave_the_paper_hash_alone_and_presets_are_documented():
+def test_action_onset_hashes_and_presets_are_documented():
     assert MinerConfig().hash() == "3c6ff2307036"
-    assert MinerConfig(action_tolerance=2).hash() != MinerConfig().hash()
+    assert ActionOnsetConfig().hash() == "f9b99aabd6ca"  # MinerConfig(selection="action_onset", ...) before the split
+    assert ActionOnsetConfig(action_tolerance=2).hash() != ActionOnsetConfig().hash()
     for name in ("action_onset", "action_onset_can"):
-        assert PRESETS[name].doc and PRESETS[name].config.selection == "action_onset"
+        assert PRESETS[name].doc and PRESETS[name].detector == "action_onset"
     can = PRESETS["action_onset_can"].config
     assert can.action_dims == (0, 1, 2) and can.discrete_action_dims == (6,)
     cusum = PRESETS["action_cusum_can"].config
@@ -160,7 +161,7 @@ def test_action_knobs_leave_the_paper_hash_alone_and_presets_are_documented():
     assert plain == can and plain.hash() == can.hash() and cusum.hash() != can.hash()
     assert PRESETS["action_cusum_can"].doc
     with pytest.raises(ForkError, match="onset_detector"):
-        MinerConfig(onset_detector="page")
+        ActionOnsetConfig(onset_detector="page")
     with pytest.raises(ForkError, match="cusum_height"):
-        MinerConfig(cusum_height=0.0)
+        ActionOnsetConfig(cusum_height=0.0)
     assert cusum.relative_dims == (9, 10, 11)

@@ -3,7 +3,8 @@ import importlib
 
 import pytest
 
-MODULES = ["lerobot_fork.core.mine", "lerobot_fork.core.quaternions", "lerobot_fork.core.pairing", "lerobot_fork.core.splits", "lerobot_fork.core.rules"]
+MODULES = ["lerobot_fork.core.mine", "lerobot_fork.core.onset", "lerobot_fork.core.action_onset",
+           "lerobot_fork.core.quaternions", "lerobot_fork.core.pairing", "lerobot_fork.core.splits", "lerobot_fork.core.rules"]
 
 
 @pytest.mark.parametrize("name", MODULES)

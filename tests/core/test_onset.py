@@ -1,11 +1,11 @@
-"""The divergence-onset rule (selection "onset", presets onset / onset_can) and the obs_dims knob."""
+"""The divergence-onset detector (core/onset.py, presets onset / onset_can) and its obs_dims knob."""
 
 import numpy as np
 import pytest
 
-from lerobot_fork.core import MinerConfig, get_preset, mine_pair, mine_pairs
+from lerobot_fork.core import MinerConfig, OnsetConfig, get_preset, mine_pair, mine_pairs
 from lerobot_fork.core.config import DEFAULT_PRESET, PRESETS
-from lerobot_fork.core.select import onset_index
+from lerobot_fork.core.onset import onset_index
 from lerobot_fork.core.synthetic import planted_pair
 from lerobot_fork.errors import ForkError
 from lerobot_fork.testing import planted_fork_errors
@@ -58,17 +58,18 @@ def test_obs_dims_equals_mining_the_selected_columns():
     with pytest.raises(ForkError, match="obs_dims"):
         mine_pairs([(obs_s, act_s, obs_f, act_f)], config.replace(obs_dims=(0, 6)))
     with pytest.raises(ForkError, match="obs_dims"):
-        MinerConfig(obs_dims=(1, 1))
+        OnsetConfig(obs_dims=(1, 1))
 
 
-def test_later_knobs_leave_the_paper_hash_alone():
+def test_paper_and_onset_hashes():
     assert MinerConfig().hash() == "3c6ff2307036"  # the hash before obs_dims / onset_* existed
     assert MinerConfig(align="dtw").hash() == "8ab292c67b75"
-    assert MinerConfig(onset_run=4).hash() != MinerConfig().hash()
+    assert OnsetConfig().hash() == "8d392f48f1db"  # the hash of MinerConfig(selection="onset", ...) before the split
+    assert OnsetConfig(onset_run=4).hash() != OnsetConfig().hash()
 
 
 def test_onset_presets_are_documented_and_the_default_is_auto():
     for name in ("onset", "onset_can"):
-        assert PRESETS[name].doc and PRESETS[name].config.selection == "onset"
+        assert PRESETS[name].doc and PRESETS[name].detector == "onset" and isinstance(PRESETS[name].config, OnsetConfig)
     assert DEFAULT_PRESET == "auto" and PRESETS[DEFAULT_PRESET].detector == "auto"
     assert PRESETS["paper"].config == MinerConfig()  # the paper's rule stays selectable, unchanged

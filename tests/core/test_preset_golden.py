@@ -10,7 +10,7 @@ import pytest
 from lerobot_fork.core.config import PRESETS, get_preset
 
 sys.path.insert(0, str(Path(__file__).parents[2] / "scripts" / "dev"))
-from preset_golden import OVERRIDES, preset_forks  # noqa: E402
+from preset_golden import OVERRIDES, preset_forks
 
 GOLDEN = json.loads((Path(__file__).parent / "data" / "preset_golden.json").read_text())
 

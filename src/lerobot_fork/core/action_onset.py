@@ -22,7 +22,7 @@ never took at the aligned state, and that keeps disagreeing.
    first frame of the first CUSUM excursion of e above `cusum_reference` that accumulates `cusum_height`.
    No detection: argmax of e, as a fallback.
 
-The miner reports these on the success axis like every other rule: for success frame j, jmap[j] = the first
+Reported on the success axis like the paper's miner: for success frame j, jmap[j] = the first
 failure frame matched to it, d_o[j] = the aligned z-scored state distance, d_a[j] = score[j] = e(jmap[j]),
 d_+ = 0; tau_f is the detected failure frame and tau_s = lo(tau_f).
 """
@@ -30,11 +30,73 @@ d_+ = 0; tau_f is the detected failure frame and tau_s = lo(tau_f).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import ClassVar
 
 import numba
 import numpy as np
 
 from lerobot_fork.core.align import dtw_ranges, zscore_pair
+from lerobot_fork.core.forks import (
+    BatchForks,
+    action_columns,
+    batch_forks,
+    empty_signals,
+    observation_columns,
+    pack_pairs,
+    packed_inputs,
+)
+from lerobot_fork.core.knobs import Knobs, check_alignment, check_choice, check_columns, check_run
+from lerobot_fork.errors import ForkError
+
+ONSET_DETECTORS = ("run", "cusum")
+
+
+@dataclass(frozen=True)
+class ActionOnsetConfig(Knobs):
+    onset_threshold: float = 0.2  # "run": divergence that counts as a disagreement ...
+    onset_run: int = 3  # ... once it lasts this many failure frames
+    onset_floor: float = 0.1  # "run": walk the onset back while the divergence stays above this
+    action_dims: tuple[int, ...] | None = None  # action columns compared by direction; None = all not discrete
+    discrete_action_dims: tuple[int, ...] = ()  # action columns compared as commands (e.g. the gripper)
+    action_eps: float = 0.2  # action norm at which a direction disagreement counts half
+    action_tolerance: int = 1  # success frames either side of the aligned range searched for the direction
+    discrete_tolerance: int = 3  # ... and for the commands
+    action_raw_scale: float = 0.0  # > 0: also |a_f - a_s| over action_dims / this (magnitude, not only direction)
+    relative_dims: tuple[int, ...] = ()  # observation columns (e.g. object relative to the gripper) also compared
+    relative_scale: float = 0.3  # ... as |o_f - o_s| in their own units / this, at the aligned success frames
+    onset_detector: str = "run"  # run: onset_threshold for onset_run frames | cusum: cusum_reference/height
+    cusum_reference: float = 0.12  # divergence that a CUSUM forgives per frame
+    cusum_height: float = 1.6  # accumulated divergence above the reference that counts as a fork
+    obs_dims: tuple[int, ...] | None = None  # observation columns aligned; None = all
+    align: str = "dtw"  # dtw: unconstrained DTW (align.dtw_ranges) | time
+    min_prefix: int = 12  # a failure keeps max(min_prefix, tau_f) frames (clipped to its length)
+
+    detector = "action_onset"
+    # hashes as the MinerConfig of selection "action_onset" did, whose presets had these (knobs.py)
+    legacy: ClassVar[dict] = {"selection": "action_onset", "chunk": 1, "future": 0, "smooth_width": 1}
+    min_length = 1  # shortest attempt accepted
+
+    def __post_init__(self):
+        check_alignment(self)
+        check_columns(self, "obs_dims", may_be_empty=False)
+        for name in ("action_dims", "discrete_action_dims", "relative_dims"):
+            check_columns(self, name)
+        if self.action_dims is not None and set(self.action_dims) & set(self.discrete_action_dims):
+            raise ForkError(f"a column cannot be both direction-compared and discrete: {self.action_dims} "
+                            f"and {self.discrete_action_dims}")
+        if self.action_eps < 0 or self.action_tolerance < 0 or self.discrete_tolerance < 0 or self.min_prefix < 0:
+            raise ForkError(f"action_eps, action_tolerance, discrete_tolerance and min_prefix must be >= 0, got "
+                            f"{self.action_eps}, {self.action_tolerance}, {self.discrete_tolerance}, "
+                            f"{self.min_prefix}")
+        check_choice("onset_detector", self.onset_detector, ONSET_DETECTORS)
+        if self.action_raw_scale < 0 or self.cusum_reference < 0 or not self.cusum_height > 0 or \
+                not self.relative_scale > 0:
+            raise ForkError(f"action_raw_scale >= 0, cusum_reference >= 0, cusum_height > 0 and relative_scale > 0 "
+                            f"required, got {self.action_raw_scale}, {self.cusum_reference}, {self.cusum_height}, "
+                            f"{self.relative_scale}")
+        check_run(self)
 
 
 @numba.njit(cache=True)
@@ -151,7 +213,7 @@ def cusum_onset(e, reference, height):
 
 
 @numba.njit(cache=True)
-def mine_action_onset(os_, as_, of_, af_, use_dtw, dir_cols, disc_cols, eps, tol, tol_disc, threshold, run,
+def _action_onset_one(os_, as_, of_, af_, use_dtw, dir_cols, disc_cols, eps, tol, tol_disc, threshold, run,
                       floor, raw_scale, rel_s, rel_f, rel_scale, use_cusum, reference, height):
     """One pair -> (jmap [Ts], d_o [Ts], e_success [Ts], candidates [Ts], tau_s, tau_f, fallback).
     use_dtw False: failure frame i is matched to success frame round(i (Ts-1)/(Tf-1)) alone."""
@@ -191,3 +253,46 @@ def mine_action_onset(os_, as_, of_, af_, use_dtw, dir_cols, disc_cols, eps, tol
         d_o[j] = math.sqrt(s)
         score[j] = e[jmap[j]]
     return jmap, d_o, score, score > (reference if use_cusum else threshold), lo[tau_f], tau_f, fallback
+
+
+@numba.njit(cache=True)
+def _action_onset_batch(obs_s, act_s, obs_f, act_f, off_s, off_f, use_dtw, dir_cols, disc_cols, eps, tol, tol_disc,
+                        threshold, run, floor, raw_scale, rel_s, rel_f, rel_scale, use_cusum, reference, height, jmaps,
+                        d_o, d_a, d_p, raw, sm, mask, idx_out, tau_f_out, fb_out):
+    for k in range(off_s.shape[0] - 1):
+        a, b, c, d = off_s[k], off_s[k + 1], off_f[k], off_f[k + 1]
+        jm, x0, e, cand, tau_s, tau_f, fb = _action_onset_one(
+            obs_s[a:b], act_s[a:b], obs_f[c:d], act_f[c:d], use_dtw, dir_cols, disc_cols, eps, tol, tol_disc,
+            threshold, run, floor, raw_scale, rel_s[a:b], rel_f[c:d], rel_scale, use_cusum, reference, height)
+        jmaps[a:b] = jm
+        d_o[a:b] = x0
+        d_a[a:b] = e
+        d_p[a:b] = 0.0
+        raw[a:b] = e
+        sm[a:b] = e
+        mask[a:b] = cand
+        idx_out[k] = tau_s
+        tau_f_out[k] = tau_f
+        fb_out[k] = fb
+
+
+def mine_action_onset(pairs: Sequence, config: ActionOnsetConfig = ActionOnsetConfig(),
+                      pair_ids: Sequence | None = None) -> BatchForks:
+    """The action onset of every pair (obs_s [Ts, D], act_s [Ts, A], obs_f [Tf, D], act_f [Tf, A]), in one
+    compiled loop; reported on the success axis (module doc)."""
+    *packed, pair_ids = pack_pairs(pairs, pair_ids, config.min_length)
+    flat, ts, tf, off_s, off_f, pair_ids = packed_inputs(*packed, pair_ids, config.min_length, checked=True)
+    rel_s, rel_f = (observation_columns(flat[r], config.relative_dims, "relative_dims") for r in (0, 2))
+    flat[0], flat[2] = (observation_columns(flat[r], config.obs_dims, "obs_dims") for r in (0, 2))
+    dirs, disc = action_columns(config.action_dims, config.discrete_action_dims, flat[1].shape[1],
+                                "action_dims / discrete_action_dims columns", "action_dims")
+    out = empty_signals(int(off_s[-1]))
+    tau_s, tau_f, fallback = np.zeros(len(ts), np.int64), np.zeros(len(ts), np.int64), np.zeros(len(ts), np.bool_)
+    _action_onset_batch(*flat, off_s, off_f, config.align == "dtw", dirs, disc, float(config.action_eps),
+                        int(config.action_tolerance), int(config.discrete_tolerance), float(config.onset_threshold),
+                        int(config.onset_run), float(config.onset_floor), float(config.action_raw_scale), rel_s,
+                        rel_f, float(config.relative_scale), config.onset_detector == "cusum",
+                        float(config.cusum_reference), float(config.cusum_height), out["jmap"], out["d_o"],
+                        out["d_a"], out["d_plus"], out["score_raw"], out["score"], out["candidates"], tau_s, tau_f,
+                        fallback)
+    return batch_forks(pair_ids, config, ts, tf, off_s, out, ts.copy(), tau_s, tau_f, fallback)

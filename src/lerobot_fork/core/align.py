@@ -136,6 +136,16 @@ def _dtw_band_map(x, y, halfwidth, slope2):  # x [Ts, D], y [Tf, D] -> [Ts] int6
 
 
 @numba.njit(cache=True)
+def time_map_nb(ts, tf):
+    """`time_map` in compiled code."""
+    out = np.empty(ts, np.int64)
+    slope = (tf - 1) / (ts - 1) if ts > 1 else 0.0
+    for i in range(ts):
+        out[i] = int(np.rint(i * slope))
+    return out
+
+
+@numba.njit(cache=True)
 def dtw_map_nb(obs_s, obs_f, radius, slope2):
     xs, xf = zscore_pair(obs_s, obs_f)
     hw = band_halfwidth(xs.shape[0], xf.shape[0], radius)

@@ -29,16 +29,16 @@ Per pair (failure f against its success s):
 
 from __future__ import annotations
 
-import dataclasses
-import hashlib
-import json
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numba
 import numpy as np
 
 from lerobot_fork.core.align import dtw_ranges
+from lerobot_fork.core.forks import BatchForks, action_columns, batch_forks, check_pairs, empty_signals
+from lerobot_fork.core.knobs import Knobs
 from lerobot_fork.core.score import smooth
 from lerobot_fork.errors import ForkError
 
@@ -47,7 +47,7 @@ COMPONENTS = ("direction", "size", "command", "state")
 
 
 @dataclass(frozen=True)
-class AutoConfig:
+class AutoConfig(Knobs):
     quantile: float = 0.925  # null quantile that is one unit of each divergence component
     false_alarm: float = 0.2  # share of null (success vs success) comparisons the CUSUM height lets alarm
     action_eps: float = 0.25  # action norm (in column spreads) at which a direction disagreement counts half
@@ -65,18 +65,9 @@ class AutoConfig:
             raise ForkError(f"action_eps, tolerances, min_prefix >= 0 and smooth_width >= 1 required: {self}")
 
     detector = "auto"
+    legacy = None  # hash = sha256 of every knob and the detector's name (knobs.py)
     align = "dtw"  # fixed: unconstrained DTW (reported beside the other detectors' alignment)
     min_length = 2  # shortest attempt the detector accepts
-
-    def replace(self, **changes) -> AutoConfig:
-        return dataclasses.replace(self, **changes)
-
-    def to_dict(self) -> dict:
-        return {"detector": self.detector, **dataclasses.asdict(self)}
-
-    def hash(self) -> str:
-        """Stable short hash of every knob and the detector's name, recorded beside curated data."""
-        return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()[:12]
 
 
 @dataclass(frozen=True)
@@ -294,3 +285,50 @@ def detect(os_, as_, of_, af_, calibration: Calibration, dir_cols, disc_cols, co
     if with_state:
         return int(tau_f), bool(fallback), e, lo, hi, comp[:, 3] / calibration.unit[3]
     return int(tau_f), bool(fallback), e, lo, hi
+
+
+def mine_auto(pairs: Sequence, config: AutoConfig = AutoConfig(), pair_ids: Sequence | None = None, *,
+              continuous_actions: Sequence[int] | None = None, discrete_actions: Sequence[int] = (),
+              successes: Sequence | None = None, calibration: Calibration | None = None) -> BatchForks:
+    """The auto detector on every pair, reported on the success axis like the miner: jmap[j] = the first failure
+    frame matched to success frame j, score[j] = d_a[j] = e(jmap[j]), d_o[j] = the state component there,
+    d_+ = 0, candidates = e > 1; tau_f is the detected failure frame and tau_s = lo(tau_f).
+
+    continuous_actions / discrete_actions: the action columns' roles (None: every column not discrete is
+    continuous); the null is `successes` [(obs, act), ...] (None: the successes of the pairs), unless a
+    `calibration` is given."""
+    pair_ids = list(range(len(pairs))) if pair_ids is None else list(pair_ids)
+    arrays = check_pairs(pairs, pair_ids, config.min_length)
+    for (os_, _, of_, _), pid in zip(arrays, pair_ids):
+        for name, x in (("obs_s", os_), ("obs_f", of_)):
+            if not np.isfinite(x).all():
+                raise ForkError(f"pair {pid}: {name} holds NaN or inf", key=name)
+    cont, disc = action_columns(continuous_actions, discrete_actions, arrays[0][1].shape[1])
+    if calibration is None:
+        if successes is None:  # the pairs' successes, each once (a success may serve several pairs)
+            firsts = {}
+            for k, (os_, as_, _, _) in enumerate(arrays):
+                firsts.setdefault(id(pairs[k][0]), (os_, as_))
+            successes = list(firsts.values())
+        calibration = calibrate(successes, cont, disc, config)
+    ts = np.array([len(a[0]) for a in arrays], np.int64)
+    tf = np.array([len(a[2]) for a in arrays], np.int64)
+    off = np.concatenate([[0], np.cumsum(ts)])
+    flat = empty_signals(int(off[-1]))
+    tau_s, tau_f = np.zeros(len(arrays), np.int64), np.zeros(len(arrays), np.int64)
+    fallback = np.zeros(len(arrays), np.bool_)
+    for k, (os_, as_, of_, af_) in enumerate(arrays):
+        t, fb, e, lo, hi, state = detect(os_, as_, of_, af_, calibration, cont, disc, config, with_state=True)
+        jmap = np.full(ts[k], -1, np.int64)
+        for i in range(len(e) - 1, -1, -1):  # the first failure frame matched to each success frame
+            jmap[lo[i]:hi[i] + 1] = i
+        jmap = np.maximum.accumulate(np.where(jmap < 0, 0, jmap))
+        a, b = off[k], off[k + 1]
+        flat["jmap"][a:b] = jmap
+        flat["score_raw"][a:b] = flat["score"][a:b] = flat["d_a"][a:b] = e[jmap]
+        flat["d_o"][a:b] = state[jmap]
+        flat["candidates"][a:b] = e[jmap] > 1.0
+        tau_s[k], tau_f[k], fallback[k] = lo[t], t, fb
+    batch = batch_forks(pair_ids, config, ts, tf, off, flat, ts.copy(), tau_s, tau_f, fallback)
+    object.__setattr__(batch, "calibration", calibration)
+    return batch

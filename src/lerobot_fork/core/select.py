@@ -1,12 +1,7 @@
 """Fork selection (paper Sec. III-C): the earliest index in the top score quintile whose current-state distance
 is at most its 60th percentile and whose future divergence is at least its 70th percentile; the score argmax
 when no index passes. Quantiles are numpy's default (linear interpolation) over the valid range; a gate given
-as a negative quantile is off. Ties in an argmax go to the earliest index.
-
-Divergence onset (not in the paper, docs/fork_accuracy.md): on a divergence curve e [n], find the first index
-i1 from which e stays above `threshold` for `run` frames (or to the end, if fewer are left), then walk back
-from i1 while e was still rising: the fork is the last frame before the rise that crossed the threshold.
-With no such run, the walk starts from the argmax and the result counts as a fallback."""
+as a negative quantile is off. Ties in an argmax go to the earliest index."""
 
 from __future__ import annotations
 
@@ -15,8 +10,8 @@ import numpy as np
 
 from lerobot_fork.core.score import quantile_sorted
 
-EARLIEST, ARGMAX_CANDIDATE, ARGMAX, ONSET = 0, 1, 2, 3
-SELECTION_CODES = {"earliest": EARLIEST, "argmax_candidate": ARGMAX_CANDIDATE, "argmax": ARGMAX, "onset": ONSET}
+EARLIEST, ARGMAX_CANDIDATE, ARGMAX = 0, 1, 2
+SELECTION_CODES = {"earliest": EARLIEST, "argmax_candidate": ARGMAX_CANDIDATE, "argmax": ARGMAX}
 
 
 @numba.njit(cache=True)
@@ -61,28 +56,3 @@ def select_fork(score, mask, rule):
             return best, False
     return int(np.argmax(score)), rule != ARGMAX
 
-
-@numba.njit(cache=True)
-def onset_index(e, threshold, run):
-    """-> (index, fallback) of the divergence onset of e [n] (see module doc).
-
-    >>> onset_index(np.array([0.2, 0.1, 0.3, 0.9, 2.0, 2.5, 3.0, 0.4]), 1.5, 3)
-    (1, False)
-    """
-    n = e.shape[0]
-    start, count, first = -1, 0, -1
-    for i in range(n):
-        if e[i] > threshold:
-            if count == 0:
-                start = i
-            count += 1
-            if count >= run or i == n - 1:
-                first = start
-                break
-        else:
-            count = 0
-    fallback = first < 0
-    i = int(np.argmax(e)) if fallback else first
-    while i > 0 and e[i - 1] < e[i]:
-        i -= 1
-    return i, fallback

@@ -16,6 +16,8 @@ import math
 import numba
 import numpy as np
 
+from lerobot_fork.core.align import dtw_map_nb, time_map_nb
+
 
 @numba.njit(cache=True)
 def valid_length(jmap, ts, tf, chunk, future):
@@ -54,3 +56,21 @@ def fork_signals(obs_s, act_s, obs_f, act_f, jmap, n, chunk, future):
             s += t * t
         d_p[i] = math.sqrt(s)
     return d_o, d_a, d_p
+
+
+@numba.njit(cache=True)
+def aligned_signals(obs_s, act_s, obs_f, act_f, off_s, off_f, use_dtw, radius, slope2, chunk, future, jmaps, d_o, d_a,
+                    d_p, n_out):
+    """Align every packed pair (banded DTW or time; offsets off_s, off_f [P+1]) into jmaps [sum Ts] and write its
+    signals into the first n entries of its rows of d_o, d_a, d_p [sum Ts]; n_out [P] = the valid lengths n."""
+    for k in range(off_s.shape[0] - 1):
+        a, b, c, d = off_s[k], off_s[k + 1], off_f[k], off_f[k + 1]
+        os_, of_ = obs_s[a:b], obs_f[c:d]
+        jm = dtw_map_nb(os_, of_, radius, slope2) if use_dtw else time_map_nb(b - a, d - c)
+        jmaps[a:b] = jm
+        n = valid_length(jm, b - a, d - c, chunk, future)
+        x0, x1, x2 = fork_signals(os_, act_s[a:b], of_, act_f[c:d], jm, n, chunk, future)
+        d_o[a:a + n] = x0
+        d_a[a:a + n] = x1
+        d_p[a:a + n] = x2
+        n_out[k] = n

@@ -68,20 +68,15 @@ class CurateConfig:
     discrete_action_columns: tuple | None = None  # 'feature:index' discrete action columns; None = from the data
 
     def miner(self):
-        """The detector's config: a MinerConfig, or the auto detector's AutoConfig (no align, chunk, future)."""
-        config = get_preset(self.preset)
+        """The preset's detector config with align, chunk, future, min_prefix where given (ForkError naming a knob
+        the preset's detector does not have, e.g. auto's chunk)."""
         changes = {k: v for k, v in (("align", self.align), ("chunk", self.chunk), ("future", self.future),
                                       ("min_prefix", self.min_prefix)) if v is not None}
-        if not isinstance(config, MinerConfig):
-            fixed = sorted(set(changes) - {"min_prefix"})
-            if fixed:
-                raise ForkError(f"preset {self.preset!r} has no {', '.join(fixed)} (it aligns by DTW and reads single "
-                                "frames); leave them out or choose a MinerConfig preset such as paper", key=fixed[0])
         for name in ("chunk", "future", "min_prefix"):
             value = changes.get(name)
             if value is not None and (isinstance(value, bool) or int(value) != value):
                 raise ForkError(f"{name} must be an integer, got {value!r}", key=name)
-        return config.replace(**changes) if changes else config
+        return get_preset(self.preset, **changes)
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 
 from lerobot_fork.core import get_preset
-from lerobot_fork.core.config import DEFAULT_PRESET, MinerConfig
+from lerobot_fork.core.config import DEFAULT_PRESET
 from lerobot_fork.core.detectors import mine
 from lerobot_fork.curation.pairs import pair_episodes
 from lerobot_fork.errors import ForkError
@@ -90,8 +90,9 @@ def evaluate_forks(repo_id: str, root: Path, presets=(DEFAULT_PRESET,), aligns=(
     rows = []
     for preset in presets:
         base = get_preset(preset)
-        for align in (aligns if isinstance(base, MinerConfig) else (base.align,)):  # auto: DTW only
-            config = base.replace(align=align) if isinstance(base, MinerConfig) else base
+        free = "align" in base.knobs()  # auto: DTW only
+        for align in (aligns if free else (base.align,)):
+            config = base.replace(align=align) if free else base
             forks = mine(arrays, config, [pid for pid, _, _ in truth_pairs], successes=successes, **roles)
             for k, (pid, s, f) in enumerate(truth_pairs):
                 true = int(records[f][truth])
