@@ -2,7 +2,9 @@
 preset's output moved: per preset and alignment, per pair tau_s, tau_f, keep_len, fallback, and a sha256 over
 every signal array, on the bundled 12-pair sample and on planted pairs (core/synthetic.py, a few seeds and shapes).
 tests/core/test_preset_golden.py compares today's detectors against it; the committed file was written by the
-code of commit 6f8f1e5 (before the detectors were split into one module each):
+code of commit 6f8f1e5 (before the detectors were split into one module each), except the `auto` entries,
+rewritten when auto learned to compare with the success between its frames (session 5; every other entry is
+still 6f8f1e5's):
 
     .venv/bin/python scripts/dev/preset_golden.py tests/core/data/preset_golden.json
 """

@@ -11,8 +11,9 @@ Per pair (failure f against its success s):
    successes (`column_scales`), so a column in millimetres and the same column in metres give the same fork.
 2. Align: unconstrained DTW of the failure's scaled observations to the success's (`align.dtw_ranges`): each
    failure frame i gets a range [lo(i), hi(i)] of success frames.
-3. Divergence components at failure frame i, each the smallest over success frames j within `tolerance` of
-   that range (timing differences are forgiven; a difference that persists is behaviour):
+3. Divergence components at failure frame i, each the smallest over the success within `tolerance` frames of
+   that range, its frames and, between each two of them, the point nearest the failure frame (timing
+   differences and the sampling of the success are forgiven; a difference that persists is behaviour):
    - direction: |u_f(i) - u_s(j)| / 2 of the unit continuous actions, damped by m / (m + action_eps),
      m = min(|a_f(i)|, |a_s(j)|), so that near-zero actions (hovering, settling) do not disagree;
    - size: |a_f(i) - a_s(j)| over the continuous action columns (a change of speed keeps the direction);
@@ -99,48 +100,70 @@ def column_scales(frames: np.ndarray) -> np.ndarray:
 
 
 @numba.njit(cache=True)
+def _segment_t(xf_i, xs, j, j1):
+    """Fraction t in [0, 1] along the success segment j -> j + 1 nearest to the failure frame (0 at the window's
+    last frame): the success between two of its frames, so that sampling does not look like divergence."""
+    if j >= j1:
+        return 0.0
+    num, den = 0.0, 0.0
+    for k in range(xs.shape[1]):
+        d = xs[j + 1, k] - xs[j, k]
+        num += (xf_i[k] - xs[j, k]) * d
+        den += d * d
+    return min(max(num / den, 0.0), 1.0) if den > 0.0 else 0.0
+
+
+@numba.njit(cache=True)
 def components(xs, xf, as_, af_, lo, hi, dir_cols, disc_cols, eps, tol, tol_disc):
     """[Tf, 4] divergence components of failure frames (module doc, step 3). xs [Ts, D], xf [Tf, D]: scaled
     observations; as_ [Ts, A], af_ [Tf, A]: actions, continuous columns scaled."""
     tf, ts = xf.shape[0], xs.shape[0]
-    nf = np.zeros(tf)
-    ns = np.zeros(ts)
-    for i in range(tf):
-        for c in dir_cols:
-            nf[i] += af_[i, c] ** 2
-        nf[i] = math.sqrt(nf[i])
-    for j in range(ts):
-        for c in dir_cols:
-            ns[j] += as_[j, c] ** 2
-        ns[j] = math.sqrt(ns[j])
+    dim, adim = xs.shape[1], as_.shape[1]
     span = np.zeros(disc_cols.shape[0])
     for q in range(disc_cols.shape[0]):
         c = disc_cols[q]
         span[q] = max(af_[:, c].max(), as_[:, c].max()) - min(af_[:, c].min(), as_[:, c].min())
     off = xf[0] - xs[0]  # where the two attempts started apart
     out = np.zeros((tf, 4))
+    x = np.empty(dim)
+    a = np.empty(adim)
     for i in range(tf):
+        nf = 0.0
+        for c in dir_cols:
+            nf += af_[i, c] ** 2
+        nf = math.sqrt(nf)
         j0, j1 = max(lo[i] - tol, 0), min(hi[i] + tol, ts - 1)
         best_dir, best_size, best_state = np.inf, np.inf, np.inf
         for j in range(j0, j1 + 1):
-            m = min(nf[i], ns[j])
-            d = 0.0
-            if m > 0.0:
-                s = 0.0
+            t_near = _segment_t(xf[i], xs, j, j1)
+            for t in (0.0, t_near):
+                jn = min(j + 1, ts - 1)
+                for k in range(dim):
+                    x[k] = xs[j, k] + t * (xs[jn, k] - xs[j, k])
+                for c in range(adim):
+                    a[c] = as_[j, c] + t * (as_[jn, c] - as_[j, c])
+                ns = 0.0
                 for c in dir_cols:
-                    t = af_[i, c] / nf[i] - as_[j, c] / ns[j]
-                    s += t * t
-                d = 0.5 * math.sqrt(s) * m / (m + eps)
-            size = 0.0
-            for c in dir_cols:
-                size = max(size, abs(af_[i, c] - as_[j, c]))
-            st = 0.0
-            for k in range(xs.shape[1]):
-                t = xf[i, k] - xs[j, k]
-                st = max(st, min(abs(t), abs(t - off[k])))
-            best_dir = min(best_dir, d)
-            best_size = min(best_size, size)
-            best_state = min(best_state, st)
+                    ns += a[c] ** 2
+                ns = math.sqrt(ns)
+                m = min(nf, ns)
+                d = 0.0
+                if m > 0.0:
+                    s = 0.0
+                    for c in dir_cols:
+                        u = af_[i, c] / nf - a[c] / ns
+                        s += u * u
+                    d = 0.5 * math.sqrt(s) * m / (m + eps)
+                size = 0.0
+                for c in dir_cols:
+                    size = max(size, abs(af_[i, c] - a[c]))
+                st = 0.0
+                for k in range(dim):
+                    u = xf[i, k] - x[k]
+                    st = max(st, min(abs(u), abs(u - off[k])))
+                best_dir = min(best_dir, d)
+                best_size = min(best_size, size)
+                best_state = min(best_state, st)
         best_disc = 0.0
         if disc_cols.shape[0] > 0:
             best_disc = np.inf
@@ -160,17 +183,23 @@ def components(xs, xf, as_, af_, lo, hi, dir_cols, disc_cols, eps, tol, tol_disc
 @numba.njit(cache=True)
 def column_differences(xs, xf, a_s, a_f, lo, hi, tol):
     """[Tf, D + A] per column, the smallest |difference| over the success frames within tol of the aligned
-    range (observations: also allowing for the start offset, as `components`)."""
+    range and the points between them nearest the failure frame (observations: also allowing for the start
+    offset, as `components`). xs, xf: observations scaled for the projection; the differences are in their
+    units."""
     tf, ts, dim, adim = xf.shape[0], xs.shape[0], xs.shape[1], a_s.shape[1]
     off = xf[0] - xs[0]
     out = np.full((tf, dim + adim), np.inf)
     for i in range(tf):
-        for j in range(max(lo[i] - tol, 0), min(hi[i] + tol, ts - 1) + 1):
-            for k in range(dim):
-                t = xf[i, k] - xs[j, k]
-                out[i, k] = min(out[i, k], min(abs(t), abs(t - off[k])))
-            for k in range(adim):
-                out[i, dim + k] = min(out[i, dim + k], abs(a_f[i, k] - a_s[j, k]))
+        j0, j1 = max(lo[i] - tol, 0), min(hi[i] + tol, ts - 1)
+        for j in range(j0, j1 + 1):
+            t_near = _segment_t(xf[i], xs, j, j1)
+            jn = min(j + 1, ts - 1)
+            for t in (0.0, t_near):
+                for k in range(dim):
+                    u = xf[i, k] - (xs[j, k] + t * (xs[jn, k] - xs[j, k]))
+                    out[i, k] = min(out[i, k], min(abs(u), abs(u - off[k])))
+                for k in range(adim):
+                    out[i, dim + k] = min(out[i, dim + k], abs(a_f[i, k] - (a_s[j, k] + t * (a_s[jn, k] - a_s[j, k]))))
     return out
 
 
@@ -253,8 +282,9 @@ def calibrate(successes, dir_cols, disc_cols, config: AutoConfig = AutoConfig())
     for k in range(len(obs)):
         xs, xf = obs[partner[k]] / spread_o, obs[k] / spread_o
         lo, hi = dtw_ranges(xf, xs)
-        diffs.append(column_differences(obs[partner[k]], obs[k], act[partner[k]], act[k], lo, hi, config.tolerance))
+        diffs.append(column_differences(xs, xf, act[partner[k]], act[k], lo, hi, config.tolerance))
     col_unit = np.quantile(np.concatenate(diffs), config.quantile, axis=0)
+    col_unit[:obs[0].shape[1]] *= spread_o  # back to the columns' own units
     dim = obs[0].shape[1]
     obs_scale = np.where(col_unit[:dim] > 0, col_unit[:dim], spread_o)
     act_scale = np.where(col_unit[dim:] > 0, col_unit[dim:], spread_a)
