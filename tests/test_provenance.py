@@ -29,6 +29,7 @@ def test_evaluate_forks_writes_a_record_of_what_made_its_tables(tmp_path):
     assert record["code_revision"]["source_sha256"] == source_sha256()
     assert set(record["presets"]) == {"auto", "paper"} and record["presets"]["auto"]["config"]["detector"] == "auto"
     assert len(record["dataset"]["source_sha256"]) == 64
+    assert record["calibrations"]["auto"]["null_pairs"] == 12 and "paper" not in record["calibrations"]
 
 
 def test_generated_files_carry_the_code_revision(tmp_path):

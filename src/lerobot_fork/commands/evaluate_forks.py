@@ -37,15 +37,16 @@ def run(args) -> int:
                             device=args.device, quaternion_continuity=not args.no_quaternion_continuity,
                             truth=args.truth)
     out = write_fork_accuracy(result, args.out)
-    write_record(out / "record.json", args)
+    write_record(out / "record.json", args, result.calibrations)
     print((out / "summary.md").read_text())
     print(f"tables and plot: {out}")
     return 0
 
 
-def write_record(path: Path, args) -> None:
-    """What made the tables: the command, the code revision, every preset's config and hash, the dataset's source
-    file (sha256) and the generator settings stored in it (when the file is at hand)."""
+def write_record(path: Path, args, calibrations: dict) -> None:
+    """What made the tables: the command, the code revision, every preset's config and hash, what the
+    self-calibrating detectors learned on this dataset, the dataset's source file (sha256) and the generator
+    settings stored in it (when the file is at hand)."""
     import json
     import os
     import sys
@@ -62,7 +63,8 @@ def write_record(path: Path, args) -> None:
               "truth": args.truth, "space": args.space, "aligns": args.align,
               "quaternion_continuity": not args.no_quaternion_continuity,
               "presets": {name: {"config": get_preset(name).to_dict(), "hash": get_preset(name).hash()}
-                          for name in args.presets}}
+                          for name in args.presets},
+              "calibrations": calibrations}
     partial = path.with_name(path.name + ".partial")
     partial.write_text(json.dumps(record, indent=1, default=str) + "\n")
     os.replace(partial, path)

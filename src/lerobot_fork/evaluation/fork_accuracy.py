@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import json
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +27,7 @@ from lerobot_fork.errors import ForkError
 class ForkAccuracy:
     per_pair: pd.DataFrame  # one row per (preset, align, pair): tau_f, true_fork, command_fork, error vs truth
     summary: pd.DataFrame  # one row per (preset, align, failure_mode incl. "all")
+    calibrations: dict = field(default_factory=dict)  # preset -> what a self-calibrating detector learned (auto)
 
 
 def summarize_errors(errors: np.ndarray, truth: np.ndarray | None = None, keep: np.ndarray | None = None) -> dict:
@@ -87,13 +88,15 @@ def evaluate_forks(repo_id: str, root: Path, presets=(DEFAULT_PRESET,), aligns=(
     arrays = [(obs[s], act[s], obs[f], act[f]) for _, s, f in truth_pairs]
     roles = _action_roles(dataset)
     successes = [(obs[r["episode_index"]], act[r["episode_index"]]) for r in records if r["role"] == "success"]
-    rows = []
+    rows, calibrations = [], {}
     for preset in presets:
         base = get_preset(preset)
         free = "align" in base.knobs()  # auto: DTW only
         for align in (aligns if free else (base.align,)):
             config = base.replace(align=align) if free else base
             forks = mine(arrays, config, [pid for pid, _, _ in truth_pairs], successes=successes, **roles)
+            if getattr(forks, "calibration", None) is not None:
+                calibrations[preset] = forks.calibration.as_report()
             for k, (pid, s, f) in enumerate(truth_pairs):
                 true = int(records[f][truth])
                 rows.append({"preset": preset, "align": align, "space": space,
@@ -111,7 +114,7 @@ def evaluate_forks(repo_id: str, root: Path, presets=(DEFAULT_PRESET,), aligns=(
                             **summarize_errors(sub["error"].to_numpy(), (sub["tau_f"] - sub["error"]).to_numpy(),
                                                sub["keep_len"].to_numpy()),
                             "fallback_rate": float(sub["fallback"].mean())})
-    return ForkAccuracy(per_pair, pd.DataFrame(summary))
+    return ForkAccuracy(per_pair, pd.DataFrame(summary), calibrations)
 
 
 def _action_roles(dataset) -> dict:
