@@ -34,5 +34,18 @@ if [ -d outputs/ds/operator_mixed_s20 ]; then
     --presets auto action_cusum_can action_onset_can paper --align time dtw \
     --out docs/results/acc_auto_operator_mixed_s20 > /dev/null
 fi
+# rendered pairs (40, seed 4, agentview + eye-in-hand 84x84; ~10-20 min to render here): auto on state and on
+# frozen-encoder latents (random_conv, 2 x 512-d)
+img=scripted_img_s4
+if [ ! -f outputs/gen/$img.hdf5 ]; then
+  $LF generate can-paired --pairs 40 --seed 4 --failure-modes $SCRIPTED --images --out outputs/gen/$img.hdf5 \
+    --workers 2 > outputs/gen/$img.json
+fi
+[ -d outputs/ds/$img ] || $LF convert robomimic --hdf5 outputs/gen/$img.hdf5 --repo-id local/$img --root outputs/ds/$img > /dev/null
+$LF evaluate-forks --repo-id local/$img --root outputs/ds/$img --presets auto paper --align time dtw \
+  --out docs/results/acc_auto_${img}_state > /dev/null
+$LF evaluate-forks --repo-id local/$img --root outputs/ds/$img --presets auto paper --align time dtw \
+  --space latent --encoder random_conv --out docs/results/acc_auto_${img}_latent > /dev/null
+echo "done $img"
 .venv/bin/python scripts/fork_accuracy_tables.py > /dev/null
 echo "docs/results/acc_auto.md rebuilt"

@@ -26,6 +26,8 @@ FILES = {
     "scripted_mixed_s3": ("test", "once"),
     "operator_mixed_s23": ("test (second demonstrator family)", "once"),
     "operator_mixed_s20": ("test (second demonstrator family, earlier operator version)", "once"),
+    "scripted_img_s4_state": ("test (rendered pairs, state space)", "once"),
+    "scripted_img_s4_latent": ("test (rendered pairs, random_conv latents)", "once"),
 }
 ROWS = (("auto", "dtw"), ("action_cusum_can", "dtw"), ("action_onset_can", "dtw"), ("paper", "time"))
 
