@@ -41,6 +41,11 @@ def test_planted_forks_are_never_late(seed, pairs, lo, span, warp, noise, jump, 
     task = [(os_ * scale, as_ * scale, of_ * scale, af_ * scale, f) for os_, as_, of_, af_, f in task]
     _, err = _errors(task, AutoConfig(smooth_width=width))
     assert err.max() <= 2 + width // 2, err
+    # and the typical fork is not early by more than 8 (a detector that answers 0 fails), once the null has 8
+    # noisy successes: with 4-6, or with noise-free successes that differ only in where they start, the null
+    # has no timing variation and a failure on a warped clock differs from every success from its first frame
+    if pairs >= 8 and noise >= 0.005:
+        assert np.median(err) >= -8, err
 
 
 def test_planted_forks_are_found_at_their_step():
