@@ -22,10 +22,10 @@ RESULTS = ROOT / "docs" / "results"
 FILES = {
     "scripted_mixed_s0": ("development (tuned on)", "many"),
     "scripted_toss_s1": ("development (tuned on)", "many"),
-    "scripted_mixed_s2": ("test", "once"),
-    "scripted_mixed_s3": ("test", "once"),
-    "operator_mixed_s23": ("test (second demonstrator family)", "once"),
-    "operator_mixed_s20": ("test (second demonstrator family, earlier operator version)", "once"),
+    "scripted_mixed_s2": ("test", "twice (v1, v2)"),
+    "scripted_mixed_s3": ("test", "twice (v1, v2)"),
+    "operator_mixed_s23": ("test (second demonstrator family)", "twice (v1, v2)"),
+    "operator_mixed_s20": ("test (second demonstrator family, earlier operator version)", "twice (v1, v2)"),
     "scripted_img_s4_state": ("test (rendered pairs, state space)", "once"),
     "scripted_img_s4_latent": ("test (rendered pairs, random_conv latents)", "once"),
 }
@@ -59,6 +59,16 @@ def build() -> str:
             lines.append(f"| {name} | {role} | {looked} | {preset} / {align} | {int(a.pairs)} | {_fmt(a.median_abs)} | "
                          f"{a.within_8:.2f} | {a.late_8:.2f} | {int(a.worst_late)} | {int(a.worst_early)} | "
                          f"{int(a.beyond_20)} | {modes} |")
+    lines += ["", "First version (v1, commit 6e5e4f0, `acc_auto_v1/`) against the final one (v2): forks that moved", ""]
+    for name in FILES:
+        old, new = RESULTS / "acc_auto_v1" / f"{name}.per_pair.csv", RESULTS / f"acc_auto_{name}" / "per_pair.csv"
+        if old.exists() and new.exists():
+            a, b = (pd.read_csv(p).query("preset == 'auto'").set_index("pair_id") for p in (old, new))
+            moved = a.index[a.tau_f != b.tau_f.reindex(a.index)]
+            within = [float((x.error.abs() <= 8).mean()) for x in (a, b)]
+            lines.append(f"- {name}: {len(moved)} of {len(a)} moved ("
+                         + ", ".join(f"pair {p}: {a.error[p]:+d} -> {b.error[p]:+d}" for p in moved)
+                         + f"); within 8 v1 {within[0]:.2f}, v2 {within[1]:.2f}")
     lines.append("")
     for name in FILES:
         rec = RESULTS / f"acc_auto_{name}" / "record.json"
