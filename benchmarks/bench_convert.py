@@ -2,7 +2,7 @@
 
 Synthesises a low-dim file in the RoboMimic layout (default 200 demos of ~100 steps, random arrays), converts
 it both ways in one run, checks that both outputs hold the same frames (data parquet tables equal, same
-meta/info.json and meta/stats.json), and prints the times and the ratio.
+meta/info.json and meta/stats.json, compared as JSON), and prints the times and the ratio.
 
     HF_HUB_OFFLINE=1 .venv/bin/python benchmarks/bench_convert.py            # target: ratio >= 10
     HF_HUB_OFFLINE=1 .venv/bin/python benchmarks/bench_convert.py --demos 20 # quick look
@@ -14,6 +14,7 @@ for every frame, `save_episode` per demo and `finalize` (lerobot_fork.datasets.l
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import sys
 import tempfile
@@ -76,6 +77,8 @@ def main(argv: list[str] | None = None) -> int:
         for name in sorted(p.relative_to(baseline) for p in baseline.rglob("*") if p.is_file()):
             if name.suffix == ".parquet":
                 equal = pq.read_table(baseline / name).equals(pq.read_table(adapter / name))
+            elif name.suffix == ".json":  # same content; the adapter writes stats.json keys in a fixed order
+                equal = json.loads((baseline / name).read_text()) == json.loads((adapter / name).read_text())
             else:
                 equal = (baseline / name).read_bytes() == (adapter / name).read_bytes()
             if not equal:

@@ -317,6 +317,33 @@ def detect(os_, as_, of_, af_, calibration: Calibration, dir_cols, disc_cols, co
     return int(tau_f), bool(fallback), e, lo, hi
 
 
+@numba.njit(cache=True)
+def _mine_batch(obs_s, act_s, obs_f, act_f, off_s, off_f, obs_scale, act_scale, unit, height, dir_cols, disc_cols,
+                eps, tol, tol_disc, width, jmap_out, d_o_out, e_out, cand_out, tau_s, tau_f, fallback):
+    """Every packed pair in one compiled loop (`mine_auto`): the success-axis signals and the fork of each."""
+    for k in range(off_s.shape[0] - 1):
+        a, b, c, d = off_s[k], off_s[k + 1], off_f[k], off_f[k + 1]
+        comp, lo, hi = pair_components(obs_s[a:b], act_s[a:b], obs_f[c:d], act_f[c:d], obs_scale, act_scale,
+                                       dir_cols, disc_cols, eps, tol, tol_disc)
+        e = divergence(comp, unit, width)
+        t, fb = cusum_alarm(e, height)
+        jmap = jmap_out[a:b]
+        jmap[:] = -1
+        for i in range(d - c - 1, -1, -1):  # the first failure frame matched to each success frame
+            for j in range(lo[i], hi[i] + 1):
+                jmap[j] = i
+        last = 0
+        for j in range(b - a):
+            if jmap[j] < 0:
+                jmap[j] = 0
+            last = max(last, jmap[j])
+            jmap[j] = last
+            e_out[a + j] = e[last]
+            d_o_out[a + j] = comp[last, 3] / unit[3]
+            cand_out[a + j] = e[last] > 1.0
+        tau_s[k], tau_f[k], fallback[k] = lo[t], t, fb
+
+
 def mine_auto(pairs: Sequence, config: AutoConfig = AutoConfig(), pair_ids: Sequence | None = None, *,
               continuous_actions: Sequence[int] | None = None, discrete_actions: Sequence[int] = (),
               successes: Sequence | None = None, calibration: Calibration | None = None) -> BatchForks:
@@ -344,21 +371,16 @@ def mine_auto(pairs: Sequence, config: AutoConfig = AutoConfig(), pair_ids: Sequ
     ts = np.array([len(a[0]) for a in arrays], np.int64)
     tf = np.array([len(a[2]) for a in arrays], np.int64)
     off = np.concatenate([[0], np.cumsum(ts)])
+    off_f = np.concatenate([[0], np.cumsum(tf)])
     flat = empty_signals(int(off[-1]))
     tau_s, tau_f = np.zeros(len(arrays), np.int64), np.zeros(len(arrays), np.int64)
     fallback = np.zeros(len(arrays), np.bool_)
-    for k, (os_, as_, of_, af_) in enumerate(arrays):
-        t, fb, e, lo, hi, state = detect(os_, as_, of_, af_, calibration, cont, disc, config, with_state=True)
-        jmap = np.full(ts[k], -1, np.int64)
-        for i in range(len(e) - 1, -1, -1):  # the first failure frame matched to each success frame
-            jmap[lo[i]:hi[i] + 1] = i
-        jmap = np.maximum.accumulate(np.where(jmap < 0, 0, jmap))
-        a, b = off[k], off[k + 1]
-        flat["jmap"][a:b] = jmap
-        flat["score_raw"][a:b] = flat["score"][a:b] = flat["d_a"][a:b] = e[jmap]
-        flat["d_o"][a:b] = state[jmap]
-        flat["candidates"][a:b] = e[jmap] > 1.0
-        tau_s[k], tau_f[k], fallback[k] = lo[t], t, fb
+    packed = [np.ascontiguousarray(np.concatenate([a[r] for a in arrays])) for r in range(4)]
+    _mine_batch(*packed, off, off_f, calibration.obs_scale, calibration.act_scale, calibration.unit,
+                float(calibration.height), cont, disc, float(config.action_eps), int(config.tolerance),
+                int(config.discrete_tolerance), int(config.smooth_width), flat["jmap"], flat["d_o"], flat["d_a"],
+                flat["candidates"], tau_s, tau_f, fallback)
+    flat["score_raw"][:] = flat["score"][:] = flat["d_a"]
     batch = batch_forks(pair_ids, config, ts, tf, off, flat, ts.copy(), tau_s, tau_f, fallback)
     object.__setattr__(batch, "calibration", calibration)
     return batch
