@@ -14,10 +14,11 @@ Output folder (a LeRobotDataset):
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import sys
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -36,6 +37,7 @@ from lerobot_fork.curation.truncation import (
     write_table,
 )
 from lerobot_fork.errors import ForkError
+from lerobot_fork.provenance import code_revision
 
 DEFAULT_FEATURES = ("timestamp", "frame_index", "episode_index", "index", "task_index")
 
@@ -182,8 +184,11 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
                            skipped, rule=config.rule, config_hash=miner.hash())
     table = to_frame(rows)
     summary = _summary(table, ep_pairs, skipped, miner, config, repo_id, root)
+    calibration = getattr(forks_batch, "calibration", None)
     summary.update(labels=labels.as_report(), pairing_detail=ep_pairs.as_report(), roles=roles.as_report(),
-                   warnings=warnings)
+                   warnings=warnings, calibration=None if calibration is None else calibration.as_report(),
+                   code_revision=code_revision())
+    summary["curation_hash"] = curation_hash(summary, config, [(pid, s, f) for pid, s, f, _ in ep_pairs.pairs])
     if table["multiplicity"].sum() == 0:
         raise ForkError(f"rule {config.rule!r} keeps no episode", file=root)
 
@@ -205,15 +210,17 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
     def publish(staging: Path):
         from lerobot_fork.curation.roles import write_roles_file
 
-        curation_record = {"rule": config.rule, "config_hash": miner.hash(), "source_repo_id": repo_id,
-                           "lerobot_fork_version": __version__}
+        curation_record = {"rule": config.rule, "config_hash": miner.hash(), "curation_hash": summary["curation_hash"],
+                           "source_repo_id": repo_id, "lerobot_fork_version": __version__,
+                           "code_revision": summary["code_revision"]}
         if sidecar is not None:
             out_records = [{**sidecar["episodes"][ep], **_labelled(records[ep]), "episode_index": k,
                             "source_episode_index": ep, "keep_len": keep, "copy": c}
                            for k, (ep, keep, c) in enumerate(plan)]
             write_sidecar(staging, {**sidecar, "episodes": out_records, "curation": curation_record})
         _write_json(staging / CURATION_PATH, {"format": CURATION_FORMAT, **curation_record,
-                                              "miner": miner.to_dict(), "labels": labels.as_report(),
+                                              "miner": miner.to_dict(), "curate_config": _config_record(config),
+                                              "calibration": summary["calibration"], "labels": labels.as_report(),
                                               "pairing": ep_pairs.as_report(), "roles": roles.as_report(),
                                               "warnings": warnings, "episodes": out_episodes})
         write_roles_file(staging, quaternion_columns=roles.refs(roles.quaternion_starts, "state"),
@@ -391,6 +398,22 @@ def _episode_frames(dataset, ep: int, keep: int, features: dict, video_keys=()) 
     task_index = int(np.asarray(rows["task_index"])[0])
     frames["task"] = dataset.meta.tasks.index[task_index]
     return frames
+
+
+def _config_record(config: CurateConfig) -> dict:
+    return json.loads(json.dumps(asdict(config), default=list))
+
+
+def curation_hash(summary: dict, config: CurateConfig, pairs) -> str:
+    """Short sha256 of everything that decides what is curated: the detector's config, the curate config (rule,
+    seed, pairing, labels, space and encoder, train pairs, quaternion continuity, roles overrides), the roles
+    and labels actually used, the pairs, and what a self-calibrating detector learned. `config_hash` stays the
+    detector config's own hash (what earlier records carry)."""
+    keep = {k: summary[k] for k in ("miner", "roles", "calibration", "pairing") if k in summary}
+    keep["labels"] = summary.get("labels", {}).get("source")
+    keep["pairs"] = [[str(pid), int(s), int(f)] for pid, s, f in pairs]
+    blob = json.dumps({"config": _config_record(config), **keep}, sort_keys=True, default=str).encode()
+    return hashlib.sha256(blob).hexdigest()[:12]
 
 
 def _summary(table, ep_pairs, skipped, miner, config, repo_id, root) -> dict:

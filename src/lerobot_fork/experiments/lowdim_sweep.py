@@ -23,6 +23,7 @@ from pathlib import Path
 import pandas as pd
 
 from lerobot_fork import __version__
+from lerobot_fork.provenance import code_revision
 from lerobot_fork.errors import ForkError
 
 METHOD_RULES = {  # paper name -> curation rule
@@ -184,9 +185,10 @@ def run_one(cfg: SweepConfig, n_train: int, seed: int, method: str) -> dict:
         "episodes": episodes, "learning_curve": learning_curve,
         "curated": {"episodes": cur.summary["episodes_out"], "frames": cur.summary["frames_out"],
                     "kept_fraction_of_failed": cur.summary["kept_fraction_of_failed"],
-                    "dataset_sha256": dataset_hash(data_root), "config_hash": cur.summary["config_hash"]},
+                    "dataset_sha256": dataset_hash(data_root), "config_hash": cur.summary["config_hash"],
+                    "curation_hash": cur.summary["curation_hash"]},
         "source_dataset_sha256": json.loads((root / "meta" / "lerobot_fork.json").read_text())["source"]["sha256"],
-        "config": asdict(cfg), "lerobot_fork_version": __version__,
+        "config": asdict(cfg), "lerobot_fork_version": __version__, "code_revision": code_revision(),
         "seconds": {"train": train_s, "eval": eval_s, "total": time.perf_counter() - t0},
     }
     tmp = result_path.with_suffix(".partial")
