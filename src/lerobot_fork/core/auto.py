@@ -38,7 +38,7 @@ import numba
 import numpy as np
 
 from lerobot_fork.core.align import dtw_ranges
-from lerobot_fork.core.forks import BatchForks, action_columns, batch_forks, check_pairs, empty_signals
+from lerobot_fork.core.forks import BatchForks, action_columns, batch_forks, empty_signals, pack_pairs, packed_inputs
 from lerobot_fork.core.knobs import Knobs
 from lerobot_fork.core.score import smooth
 from lerobot_fork.errors import ForkError
@@ -136,8 +136,11 @@ def components(xs, xf, as_, af_, lo, hi, dir_cols, disc_cols, eps, tol, tol_disc
         best_dir, best_size, best_state = np.inf, np.inf, np.inf
         for j in range(j0, j1 + 1):
             t_near = _segment_t(xf[i], xs, j, j1)
-            for t in (0.0, t_near):
-                jn = min(j + 1, ts - 1)
+            jn = min(j + 1, ts - 1)
+            for rep in range(2):  # the frame, then the nearest point of its segment (t 0: the frame again)
+                if rep == 1 and t_near <= 0.0:
+                    break
+                t = 0.0 if rep == 0 else t_near
                 for k in range(dim):
                     x[k] = xs[j, k] + t * (xs[jn, k] - xs[j, k])
                 for c in range(adim):
@@ -354,28 +357,19 @@ def mine_auto(pairs: Sequence, config: AutoConfig = AutoConfig(), pair_ids: Sequ
     continuous_actions / discrete_actions: the action columns' roles (None: every column not discrete is
     continuous); the null is `successes` [(obs, act), ...] (None: the successes of the pairs), unless a
     `calibration` is given."""
-    pair_ids = list(range(len(pairs))) if pair_ids is None else list(pair_ids)
-    arrays = check_pairs(pairs, pair_ids, config.min_length)
-    for (os_, _, of_, _), pid in zip(arrays, pair_ids):
-        for name, x in (("obs_s", os_), ("obs_f", of_)):
-            if not np.isfinite(x).all():
-                raise ForkError(f"pair {pid}: {name} holds NaN or inf", key=name)
-    cont, disc = action_columns(continuous_actions, discrete_actions, arrays[0][1].shape[1])
+    packed, ts, tf, off, off_f, pair_ids = packed_inputs(*pack_pairs(pairs, pair_ids, config.min_length),
+                                                         config.min_length, checked=True)
+    cont, disc = action_columns(continuous_actions, discrete_actions, packed[1].shape[1])
     if calibration is None:
         if successes is None:  # the pairs' successes, each once (a success may serve several pairs)
             firsts = {}
-            for k, (os_, as_, _, _) in enumerate(arrays):
-                firsts.setdefault(id(pairs[k][0]), (os_, as_))
+            for k in range(len(ts)):
+                firsts.setdefault(id(pairs[k][0]), (packed[0][off[k]:off[k + 1]], packed[1][off[k]:off[k + 1]]))
             successes = list(firsts.values())
         calibration = calibrate(successes, cont, disc, config)
-    ts = np.array([len(a[0]) for a in arrays], np.int64)
-    tf = np.array([len(a[2]) for a in arrays], np.int64)
-    off = np.concatenate([[0], np.cumsum(ts)])
-    off_f = np.concatenate([[0], np.cumsum(tf)])
     flat = empty_signals(int(off[-1]))
-    tau_s, tau_f = np.zeros(len(arrays), np.int64), np.zeros(len(arrays), np.int64)
-    fallback = np.zeros(len(arrays), np.bool_)
-    packed = [np.ascontiguousarray(np.concatenate([a[r] for a in arrays])) for r in range(4)]
+    tau_s, tau_f = np.zeros(len(ts), np.int64), np.zeros(len(ts), np.int64)
+    fallback = np.zeros(len(ts), np.bool_)
     _mine_batch(*packed, off, off_f, calibration.obs_scale, calibration.act_scale, calibration.unit,
                 float(calibration.height), cont, disc, float(config.action_eps), int(config.tolerance),
                 int(config.discrete_tolerance), int(config.smooth_width), flat["jmap"], flat["d_o"], flat["d_a"],
