@@ -22,7 +22,10 @@ from lerobot_fork.sim.robomimic_file import GENERATOR_ATTR, TIMING_ATTR, read_gr
 def family_rows(path: Path) -> tuple[dict, list[dict]]:
     with h5py.File(path, "r") as f:
         generator = json.loads(f["data"].attrs[GENERATOR_ATTR])
-        timing = json.loads(f["data"].attrs[TIMING_ATTR])
+        # wall-clock figures: in the file (made before session 5) or in the generate command's record beside it
+        beside = path.with_suffix(".json")
+        timing = json.loads(f["data"].attrs[TIMING_ATTR]) if TIMING_ATTR in f["data"].attrs else \
+            json.loads(beside.read_text())
         lengths = {name: int(f["data"][name].attrs["num_samples"]) for name in f["data"]}
     truth = read_ground_truth(path)
     groups: dict[str, list[int]] = {"success": []}

@@ -177,6 +177,12 @@ def test_the_same_seed_gives_the_same_file_whatever_the_workers(paired_file, tmp
             assert a[key].dtype == b[key].dtype and np.array_equal(a[key], b[key]), key
         else:
             assert a[key] == b[key], key
+    # byte for byte (issue 18 item 3): no wall-clock figure in the file; the code revision is in it
+    import hashlib
+
+    assert hashlib.sha256(path.read_bytes()).digest() == hashlib.sha256(again.read_bytes()).digest()
+    with h5py.File(again, "r") as f:
+        assert TIMING_ATTR not in f["data"].attrs and "lerobot_fork_code_revision" in f["data"].attrs
 
 
 @pytest.mark.slow

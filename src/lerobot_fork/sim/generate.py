@@ -14,7 +14,6 @@ failure modes) only, never on the number of workers.
 
 from __future__ import annotations
 
-import json
 import os
 import random
 import time
@@ -35,7 +34,7 @@ from lerobot_fork.sim.attempt import (
     run_attempt,
     run_operator_attempt,
 )
-from lerobot_fork.sim.robomimic_file import TIMING_ATTR, demo_name, write_demo, write_header, write_masks
+from lerobot_fork.sim.robomimic_file import demo_name, write_demo, write_header, write_masks
 
 GENERATOR_VERSION = 3  # 2: demos carry lerobot_fork_command_fork; 3: the attrs name the demonstrator family
 #                        (the scripted family's recorded data are unchanged since 1)
@@ -291,7 +290,7 @@ def generate_can_paired(
             low_dim_s = time.perf_counter() - started
             timing = {"workers": workers, "low_dim_s": round(low_dim_s, 2),
                       "pairs_per_minute": round(60.0 * pairs / low_dim_s, 2)}  # fmt: skip
-            write_header(f, env_args=default_env_args(), total=total, generator=generator, timing=timing)
+            write_header(f, env_args=default_env_args(), total=total, generator=generator)
         if images:
             from lerobot_fork.sim.render import add_images
 
@@ -299,8 +298,6 @@ def generate_can_paired(
             frames = add_images(tmp, workers=workers, compression=compression, progress=progress)
             timing["render_s"] = round(time.perf_counter() - render_started, 2)
             timing["render_frames_per_s"] = round(frames / max(timing["render_s"], 1e-9), 2)
-            with h5py.File(tmp, "a") as f:
-                f["data"].attrs[TIMING_ATTR] = json.dumps(timing, sort_keys=True)
         os.replace(tmp, out)
     finally:
         if tmp.exists():

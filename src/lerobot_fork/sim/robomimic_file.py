@@ -30,7 +30,8 @@ TRUE_FORK_ATTR = "lerobot_fork_true_fork"
 COMMAND_FORK_ATTR = "lerobot_fork_command_fork"
 FAILURE_MODE_ATTR = "lerobot_fork_failure_mode"
 GENERATOR_ATTR = "lerobot_fork_generator"
-TIMING_ATTR = "lerobot_fork_generator_timing"  # wall-clock figures, kept apart so GENERATOR_ATTR is reproducible
+TIMING_ATTR = "lerobot_fork_generator_timing"  # wall-clock figures of files made before session 5; newer files keep
+# them out (the generate command prints them), so that a seed and a code revision give the same file, byte for byte
 REVISION_ATTR = "lerobot_fork_code_revision"  # provenance.code_revision() of the code that wrote the file
 
 
@@ -98,14 +99,12 @@ def write_demo(
     return demo
 
 
-def write_header(f: h5py.File, *, env_args: dict, total: int, generator: dict, timing: dict | None = None) -> None:
+def write_header(f: h5py.File, *, env_args: dict, total: int, generator: dict) -> None:
     data = f.require_group("data")
     data.attrs["env_args"] = json.dumps(env_args)
     data.attrs["total"] = int(total)
     data.attrs[GENERATOR_ATTR] = json.dumps(generator, sort_keys=True)
     data.attrs[REVISION_ATTR] = json.dumps(code_revision(), sort_keys=True)
-    if timing is not None:
-        data.attrs[TIMING_ATTR] = json.dumps(timing, sort_keys=True)
 
 
 def write_masks(f: h5py.File, masks: dict[str, list[str]]) -> None:
