@@ -35,3 +35,35 @@ def test_records_name_the_code_and_every_setting(plain, tmp_path):
         [{"quaternion_continuity": False}, {"preset": "paper"}, {"rule": "bc_all"}, {"seed": 1},
          {"discrete_action_columns": ()}, {"min_prefix": 5}])]
     assert h not in changed and len(set(changed)) == len(changed)
+
+
+def _forks(res):
+    fail = res.table[res.table.role == "failure"].set_index("pair_id")
+    return fail[["tau_f", "keep_len"]].to_dict()
+
+
+def test_roles_inferred_or_given_explicitly_give_identical_forks(plain, tmp_path):
+    # the plain dataset: the gripper column is found discrete from its values, no quaternion from the names
+    inferred = curate(REPO, plain, "local/o", tmp_path / "i", CurateConfig(), report=False, progress=False)
+    assert inferred.summary["roles"]["discrete_action_columns"] == [2]
+    explicit = curate(REPO, plain, "local/o", tmp_path / "e", CurateConfig(discrete_action_columns=("action:2",),
+                                                                          quaternion_columns=()),
+                      report=False, progress=False)
+    assert _forks(inferred) == _forks(explicit)
+
+
+def test_roles_from_the_roles_file_or_given_explicitly_give_identical_forks(tmp_path):
+    from lerobot_fork.data import CAN_PAIRED_SAMPLE
+    from lerobot_fork.datasets.robomimic_convert import convert_robomimic
+
+    root = tmp_path / "can"
+    convert_robomimic(CAN_PAIRED_SAMPLE, "local/can", root)
+    stored = json.loads((root / "meta" / "lerobot_fork_roles.json").read_text())
+    a = curate("local/can", root, "local/o", tmp_path / "a", CurateConfig(), report=False, progress=False)
+    b = curate("local/can", root, "local/o", tmp_path / "b",
+               CurateConfig(quaternion_columns=tuple(stored["quaternion_columns"]),
+                            discrete_action_columns=tuple(stored["discrete_action_columns"])),
+               report=False, progress=False)
+    assert a.summary["roles"]["source"]["quaternions"] == "roles file"
+    assert b.summary["roles"]["source"]["quaternions"] == "override"
+    assert _forks(a) == _forks(b)
