@@ -29,3 +29,9 @@ def test_the_accuracy_table_is_rebuilt_from_its_records():
     done = subprocess.run([sys.executable, str(ROOT / "scripts" / "fork_accuracy_tables.py"), "--check"],
                           capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
+
+
+def test_the_sweep_timings_table_is_rebuilt_from_the_run_records():
+    done = subprocess.run([sys.executable, str(ROOT / "scripts" / "sweep_timings.py"), "--check"],
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr

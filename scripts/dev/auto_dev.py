@@ -16,8 +16,8 @@ import numpy as np
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
 
-def load(root: Path):
-    cache = root.parent / f".{root.name}.mining.pkl"
+def load(root: Path, space: str = "state"):
+    cache = root.parent / f".{root.name}.{space}.mining.pkl"
     if cache.exists():
         return pickle.loads(cache.read_bytes())
     from lerobot_fork.curation.observations import mining_arrays
@@ -29,7 +29,8 @@ def load(root: Path):
     sc = read_sidecar(root)
     recs = sc["episodes"]
     pairs = pair_episodes(recs).pairs
-    obs, act = mining_arrays(ds, sc, progress=False)
+    obs, act = mining_arrays(ds, sc, space=space, encoder="random_conv" if space == "latent" else None,
+                             progress=False)
     data = {"obs": obs, "act": act, "pairs": [(p[0], p[1], p[2]) for p in pairs],
             "records": {r["episode_index"]: r for r in recs}}
     cache.write_bytes(pickle.dumps(data))
@@ -62,6 +63,7 @@ def main():
     ap.add_argument("--set", nargs="*", default=[])
     ap.add_argument("--dir-cols", default="0,1,2,3,4,5")
     ap.add_argument("--misses", action="store_true")
+    ap.add_argument("--space", default="state", choices=["state", "latent"])
     args = ap.parse_args()
     settings = {}
     for kv in args.set:
@@ -69,7 +71,7 @@ def main():
         settings[k] = float(v) if "." in v else int(v)
     dir_cols = tuple(int(c) for c in args.dir_cols.split(","))
     for root in args.roots:
-        cal, rows, out = run(load(root), settings, dir_cols=dir_cols)
+        cal, rows, out = run(load(root, args.space), settings, dir_cols=dir_cols)
         print(root.name, cal.as_report())
         for m, d in out.items():
             print(f"  {m:10s} n={d['pairs']:3d} med={d['median_abs']:4.1f} w8={d['within_8']:.2f} "
