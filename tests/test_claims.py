@@ -32,6 +32,7 @@ def test_the_accuracy_table_is_rebuilt_from_its_records():
 
 
 def test_the_sweep_timings_table_is_rebuilt_from_the_run_records():
-    done = subprocess.run([sys.executable, str(ROOT / "scripts" / "sweep_timings.py"), "--check"],
+    done = subprocess.run([sys.executable, str(ROOT / "scripts" / "sweep_timings.py"), "--check",
+                           str(ROOT / "docs" / "results" / "sweep_timings.md")],
                           capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
