@@ -140,3 +140,18 @@ def test_packed_equals_list_and_checks_its_input():
         mine_packed(*packed, [100] * 3, [91] * 3)
     with pytest.raises(ForkError, match="pair 1: 100 success / 15 failure"):
         mine_packed(packed[0], packed[1], packed[2][:230], packed[3][:230], [100] * 3, [90, 15, 125])
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), align=st.sampled_from(["time", "dtw"]), noise=st.floats(0.0, 0.02))
+def test_planted_forks_of_a_batch_are_not_early_as_a_rule(seed, align, noise):
+    # single forks can land far too early (above); over a batch of 9 pairs the median is within a chunk and a
+    # smoothing half-width before the planted fork, so a miner that answers 0 (or always early) fails here
+    rng = np.random.default_rng(seed)
+    errors = []
+    for _ in range(9):
+        ts = int(rng.integers(90, 161))
+        pair = planted_pair(rng, ts, int(rng.uniform(0.3, 0.7) * ts), int(ts * rng.uniform(0.75, 1.3)),
+                            noise=noise, warp=rng.uniform(-0.05, 0.05), jump=3.0)
+        errors.append(mine_pair(*pair[:4], MinerConfig(align=align)).tau_f - pair[4])
+    assert np.median(errors) >= -EARLY, errors
