@@ -47,5 +47,26 @@ $LF evaluate-forks --repo-id local/$img --root outputs/ds/$img --presets auto pa
 $LF evaluate-forks --repo-id local/$img --root outputs/ds/$img --presets auto paper --align time dtw \
   --space latent --encoder random_conv --out docs/results/acc_auto_${img}_latent > /dev/null
 echo "done $img"
+# a file whose observations come out of robomimic's own dataset_states_to_obs.py (states replayed in robomimic's
+# env wrapper; 100 new scripted pairs, seed 6), the labels copied over, then converted like any RoboMimic file
+rm_src=outputs/gen/scripted_mixed_s6.hdf5 rm_out=outputs/gen/scripted_mixed_s6_robomimic_obs.hdf5
+[ -f $rm_src ] || $LF generate can-paired --pairs 100 --seed 6 --failure-modes $SCRIPTED --out $rm_src --workers 2 \
+  > outputs/gen/scripted_mixed_s6.json
+if [ ! -f $rm_out ]; then
+  .venv/bin/python -m robomimic.scripts.dataset_states_to_obs --dataset $rm_src \
+    --output_name "$(basename $rm_out)" --done_mode 2 --copy_rewards --copy_dones > /dev/null 2>&1
+  .venv/bin/python scripts/copy_fork_labels.py $rm_src $rm_out
+fi
+rm_ds=outputs/ds/scripted_mixed_s6_robomimic_obs
+[ -d $rm_ds ] || $LF convert robomimic --hdf5 $rm_out --repo-id local/s6_robomimic_obs --root $rm_ds > /dev/null
+$LF evaluate-forks --repo-id local/s6_robomimic_obs --root $rm_ds --presets auto action_cusum_can action_onset_can \
+  paper --align time dtw --out docs/results/acc_auto_scripted_mixed_s6_robomimic_obs > /dev/null
+echo "done s6 robomimic obs"
+# the same pairs with the generator's own observations (the control for the file above)
+[ -d outputs/ds/scripted_mixed_s6 ] || $LF convert robomimic --hdf5 $rm_src --repo-id local/scripted_mixed_s6 \
+  --root outputs/ds/scripted_mixed_s6 > /dev/null
+$LF evaluate-forks --repo-id local/scripted_mixed_s6 --root outputs/ds/scripted_mixed_s6 --presets auto \
+  action_cusum_can action_onset_can paper --align time dtw --out docs/results/acc_auto_scripted_mixed_s6 > /dev/null
+echo "done s6"
 .venv/bin/python scripts/fork_accuracy_tables.py > /dev/null
 echo "docs/results/acc_auto.md rebuilt"

@@ -26,6 +26,8 @@ FILES = {
     "scripted_mixed_s3": ("test", "twice (v1, v2)"),
     "operator_mixed_s23": ("test (second demonstrator family)", "twice (v1, v2)"),
     "operator_mixed_s20": ("test (second demonstrator family, earlier operator version)", "twice (v1, v2)"),
+    "scripted_mixed_s6": ("test (control: the same pairs, the generator's own observations)", "once"),
+    "scripted_mixed_s6_robomimic_obs": ("test (observations from robomimic's dataset_states_to_obs.py)", "once"),
     "scripted_img_s4_state": ("test (rendered pairs, state space)", "once"),
     "scripted_img_s4_latent": ("test (rendered pairs, random_conv latents)", "once"),
 }

@@ -176,12 +176,17 @@ def dtw_ranges(x, y):
     O(Tx Ty) time and memory; the caller z-scores (the action-onset rule aligns failure rows to success)."""
     tx, ty, dim = x.shape[0], y.shape[0], x.shape[1]
     acc = np.empty((tx, ty))
+    yt = np.ascontiguousarray(y.T)  # [D, Ty]: the row of costs is summed over k in order, vectorized over j
+    row = np.empty(ty)
     for i in range(tx):
+        row[:] = 0.0
+        for k in range(dim):
+            xk = x[i, k]
+            for j in range(ty):
+                t = xk - yt[k, j]
+                row[j] += t * t
         for j in range(ty):
-            d = 0.0
-            for k in range(dim):
-                t = x[i, k] - y[j, k]
-                d += t * t
+            d = row[j]
             if i == 0 and j == 0:
                 acc[i, j] = d
             elif i == 0:
