@@ -114,6 +114,31 @@ def _segment_t(xf_i, xs, j, j1):
 
 
 @numba.njit(cache=True)
+def _point_components(xf_i, af_i, nf, x, a, dir_cols, off, eps):
+    """(direction, size, observation) difference of one failure frame to one point of the success."""
+    ns = 0.0
+    for c in dir_cols:
+        ns += a[c] ** 2
+    ns = math.sqrt(ns)
+    m = min(nf, ns)
+    d = 0.0
+    if m > 0.0:
+        s = 0.0
+        for c in dir_cols:
+            u = af_i[c] / nf - a[c] / ns
+            s += u * u
+        d = 0.5 * math.sqrt(s) * m / (m + eps)
+    size = 0.0
+    for c in dir_cols:
+        size = max(size, abs(af_i[c] - a[c]))
+    st = 0.0
+    for k in range(x.shape[0]):
+        u = xf_i[k] - x[k]
+        st = max(st, min(abs(u), abs(u - off[k])))
+    return d, size, st
+
+
+@numba.njit(cache=True)
 def components(xs, xf, as_, af_, lo, hi, dir_cols, disc_cols, eps, tol, tol_disc):
     """[Tf, 4] divergence components of failure frames (module doc, step 3). xs [Ts, D], xf [Tf, D]: scaled
     observations; as_ [Ts, A], af_ [Tf, A]: actions, continuous columns scaled."""
@@ -135,38 +160,18 @@ def components(xs, xf, as_, af_, lo, hi, dir_cols, disc_cols, eps, tol, tol_disc
         j0, j1 = max(lo[i] - tol, 0), min(hi[i] + tol, ts - 1)
         best_dir, best_size, best_state = np.inf, np.inf, np.inf
         for j in range(j0, j1 + 1):
-            t_near = _segment_t(xf[i], xs, j, j1)
-            jn = min(j + 1, ts - 1)
-            for rep in range(2):  # the frame, then the nearest point of its segment (t 0: the frame again)
-                if rep == 1 and t_near <= 0.0:
-                    break
-                t = 0.0 if rep == 0 else t_near
+            # the frame itself, then the point of its segment nearest the failure frame (t 0: the frame again)
+            d, size, st = _point_components(xf[i], af_[i], nf, xs[j], as_[j], dir_cols, off, eps)
+            best_dir, best_size, best_state = min(best_dir, d), min(best_size, size), min(best_state, st)
+            t = _segment_t(xf[i], xs, j, j1)
+            if t > 0.0:
+                jn = min(j + 1, ts - 1)
                 for k in range(dim):
                     x[k] = xs[j, k] + t * (xs[jn, k] - xs[j, k])
                 for c in range(adim):
                     a[c] = as_[j, c] + t * (as_[jn, c] - as_[j, c])
-                ns = 0.0
-                for c in dir_cols:
-                    ns += a[c] ** 2
-                ns = math.sqrt(ns)
-                m = min(nf, ns)
-                d = 0.0
-                if m > 0.0:
-                    s = 0.0
-                    for c in dir_cols:
-                        u = af_[i, c] / nf - a[c] / ns
-                        s += u * u
-                    d = 0.5 * math.sqrt(s) * m / (m + eps)
-                size = 0.0
-                for c in dir_cols:
-                    size = max(size, abs(af_[i, c] - a[c]))
-                st = 0.0
-                for k in range(dim):
-                    u = xf[i, k] - x[k]
-                    st = max(st, min(abs(u), abs(u - off[k])))
-                best_dir = min(best_dir, d)
-                best_size = min(best_size, size)
-                best_state = min(best_state, st)
+                d, size, st = _point_components(xf[i], af_[i], nf, x, a, dir_cols, off, eps)
+                best_dir, best_size, best_state = min(best_dir, d), min(best_size, size), min(best_state, st)
         best_disc = 0.0
         if disc_cols.shape[0] > 0:
             best_disc = np.inf
