@@ -8,7 +8,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "scripts"))
 
-import check_claims  # noqa: E402
+import check_claims
 
 
 def test_every_readme_figure_is_in_the_artefact_it_cites():

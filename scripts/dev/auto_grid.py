@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
-from auto_dev import load, run  # noqa: E402
+from auto_dev import load, run
 
 GRID = [{"quantile": q, "false_alarm": fa} for q in (0.85, 0.9, 0.925, 0.95, 0.99) for fa in (0.05, 0.1, 0.2, 0.3)]
 AROUND = [{"smooth_width": 3}, {"smooth_width": 5}, {"tolerance": 2}, {"action_eps": 0.1}, {"action_eps": 0.5},

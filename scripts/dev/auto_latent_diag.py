@@ -18,10 +18,10 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from auto_dev import load  # noqa: E402
+from auto_dev import load
 
-from lerobot_fork.core import auto as A  # noqa: E402
-from lerobot_fork.evaluation.fork_accuracy import summarize_errors  # noqa: E402
+from lerobot_fork.core import auto as A
+from lerobot_fork.evaluation.fork_accuracy import summarize_errors
 
 CONT, DISC = np.arange(6), np.array([6])
 

@@ -7,8 +7,10 @@ with its success; the distribution of that divergence sets every unit the detect
 constant in any dataset's units and no column index.
 
 Per pair (failure f against its success s):
-1. Scale: every observation and continuous action column is divided by its spread over the calibration
-   successes (`column_scales`), so a column in millimetres and the same column in metres give the same fork.
+1. Scale: every observation and continuous action column is divided by its null unit, the `quantile` of its
+   aligned success-vs-success difference (the null pairs are first aligned on the columns' spreads,
+   `column_scales`), so a column in millimetres and the same column in metres give the same fork, and a column
+   that is pure noise cannot outvote one that carries behaviour.
 2. Align: unconstrained DTW of the failure's scaled observations to the success's (`align.dtw_ranges`): each
    failure frame i gets a range [lo(i), hi(i)] of success frames.
 3. Divergence components at failure frame i, each the smallest over the success within `tolerance` frames of
@@ -16,9 +18,10 @@ Per pair (failure f against its success s):
    differences and the sampling of the success are forgiven; a difference that persists is behaviour):
    - direction: |u_f(i) - u_s(j)| / 2 of the unit continuous actions, damped by m / (m + action_eps),
      m = min(|a_f(i)|, |a_s(j)|), so that near-zero actions (hovering, settling) do not disagree;
-   - size: |a_f(i) - a_s(j)| over the continuous action columns (a change of speed keeps the direction);
+   - size: largest |a_f(i) - a_s(j)| over the continuous action columns (a change of speed keeps the direction);
    - command: largest |a_f(i) - a_s(j)| / span over the discrete action columns, within `discrete_tolerance`;
-   - state: |o_f(i) - o_s(j)| over the observation columns (a failure that lines up beside the goal).
+   - state: largest |o_f(i) - o_s(j)| over the observation columns, or that difference less the two attempts'
+     offset at frame 0 where smaller (null pairs start apart; a failure that lines up beside the goal).
 4. Normalize: each component is divided by its `quantile` over the null (the command component by at least
    half its span: successes may never disagree in a command); e(i) = the largest normalized component,
    smoothed over `smooth_width` frames. On the null, e > 1 happens on about (1 - quantile) of the frames.
@@ -38,12 +41,18 @@ import numba
 import numpy as np
 
 from lerobot_fork.core.align import dtw_ranges
-from lerobot_fork.core.forks import BatchForks, action_columns, batch_forks, empty_signals, pack_pairs, packed_inputs
+from lerobot_fork.core.forks import (
+    BatchForks,
+    action_columns,
+    batch_forks,
+    empty_signals,
+    pack_pairs,
+    packed_inputs,
+)
 from lerobot_fork.core.knobs import Knobs
 from lerobot_fork.core.score import smooth
 from lerobot_fork.errors import ForkError
 
-N_COMPONENTS = 4  # direction, size, command, state
 COMPONENTS = ("direction", "size", "command", "state")
 
 
@@ -75,8 +84,8 @@ class AutoConfig(Knobs):
 class Calibration:
     """What the null taught: column spreads, component units and the CUSUM height."""
 
-    obs_scale: np.ndarray  # [D] spread of each observation column over the successes (1 for a constant column)
-    act_scale: np.ndarray  # [A] ... of each continuous action column (discrete columns: 1, unused)
+    obs_scale: np.ndarray  # [D] null unit of each observation column (its spread where the null never differs)
+    act_scale: np.ndarray  # [A] ... of each action column (only the continuous ones are used)
     unit: np.ndarray  # [4] null quantile of each divergence component
     height: float  # CUSUM height
     null_pairs: int
@@ -342,8 +351,7 @@ def _mine_batch(obs_s, act_s, obs_f, act_f, off_s, off_f, obs_scale, act_scale, 
                 jmap[j] = i
         last = 0
         for j in range(b - a):
-            if jmap[j] < 0:
-                jmap[j] = 0
+            jmap[j] = max(jmap[j], 0)
             last = max(last, jmap[j])
             jmap[j] = last
             e_out[a + j] = e[last]

@@ -23,8 +23,8 @@ from pathlib import Path
 import pandas as pd
 
 from lerobot_fork import __version__
-from lerobot_fork.provenance import code_revision
 from lerobot_fork.errors import ForkError
+from lerobot_fork.provenance import code_revision
 
 METHOD_RULES = {  # paper name -> curation rule
     "BC-all": "bc_all",
