@@ -172,3 +172,22 @@ def test_rollout_paired_comparisons_drops_unshared_split_seeds_and_rejects_other
         rollout_paired_comparisons(bad, [("CoP-prefix", "BC-success")], resamples=200)
     with pytest.raises(ForkError, match="a second run"):
         rollout_paired_comparisons(_records() + [_records()[0]], resamples=200)
+
+
+@pytest.mark.skipif(not stats.has_statsmodels(), reason="statsmodels is not installed (optional)")
+def test_mixed_logit_sees_a_known_effect_and_none():
+    a, b = _synthetic(0.25, shared=True)
+    r = stats.mixed_logit(a, b)
+    assert r.log_odds > 0 and r.ci_low > 0 and r.p_value < 0.01
+    a, b = _synthetic(0.0, shared=False)
+    r = stats.mixed_logit(a, b)
+    assert r.ci_low < 0 < r.ci_high and r.p_value > 0.05
+    table = rollout_paired_comparisons(_records(), [("CoP-prefix", "BC-all")], resamples=200, mixed=True)
+    assert list(table.columns) == ROLLOUT_PAIRED_COLUMNS + stats.MIXED_COLUMNS
+    assert (table.mixed_log_odds > 0).all()
+
+
+def test_mixed_logit_without_statsmodels_is_a_clear_error(monkeypatch):
+    monkeypatch.setattr(stats, "has_statsmodels", lambda: False)
+    with pytest.raises(ForkError, match="statsmodels"):
+        stats.mixed_logit([1, 0], [0, 0], [0, 0])

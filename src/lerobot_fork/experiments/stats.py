@@ -9,6 +9,7 @@ run records (`rollout_paired_comparisons`); which one to put weight on is noted 
 
 from __future__ import annotations
 
+import importlib.util
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -107,6 +108,11 @@ def results_markdown(table: pd.DataFrame, paired: pd.DataFrame) -> str:
 # - `mcnemar_exact` is exact given the pairs but pools all seeds as if the (seed, state) pairs were independent:
 #   it ignores that a seed's pairs share one trained policy, so it overstates the evidence when seeds disagree.
 #   Use it as a check of the direction and of the discordant counts, not as the headline p-value.
+# - `mixed_logit` (only where statsmodels is installed; no dependency is added for it) models both levels, a random
+#   intercept per split seed and per (seed, state), but it is statsmodels' variational Bayes fit with its default
+#   priors (fixed effects N(0, 2^2)): at the ceiling (few discordant pairs) the prior, not the data, sets the
+#   log-odds, and its p is a normal approximation to the posterior (cpu_small_9k at 80 pairs, CoP - Midpoint:
+#   delta 0, 1 vs 1 discordant pairs, yet log-odds 0.90 +- 0.88). A cross-check, not the headline.
 
 PAIR_KEYS = ("split_seed", "rollout_seed")
 
@@ -244,6 +250,47 @@ def mcnemar_exact(a, b, split_seeds=None) -> McNemar:
     return McNemar(a_only=a_only, b_only=b_only, p_value=p)
 
 
+@dataclass(frozen=True)
+class MixedLogit:
+    """A's log-odds of success over B's in a logistic model with random intercepts per split seed and per
+    (split seed, initial state): statsmodels' BinomialBayesMixedGLM fitted by variational Bayes."""
+
+    log_odds: float  # posterior mean of the method coefficient
+    sd: float  # its posterior standard deviation
+    ci_low: float  # log_odds -+ 1.96 sd
+    ci_high: float
+    p_value: float  # 2 * Phi(-|log_odds| / sd): a normal approximation, not an exact test
+
+
+def has_statsmodels() -> bool:
+    return importlib.util.find_spec("statsmodels") is not None
+
+
+def mixed_logit(a, b, split_seeds=None) -> MixedLogit:
+    """A against B in a mixed-effects logistic model over the matched (split seed, initial state) pairs of
+    `paired_outcomes`: logit P(success) = b0 + b1 [method A] + u_seed + v_(seed, state). Needs statsmodels, which
+    lerobot-fork does not depend on (`has_statsmodels`); see the notes above `PAIR_KEYS` on its priors."""
+    if not has_statsmodels():
+        raise ForkError("mixed_logit needs statsmodels, which is not installed (lerobot-fork does not depend on it)")
+    from scipy import sparse
+    from statsmodels.genmod.bayes_mixed_glm import BinomialBayesMixedGLM
+
+    x, y, seeds = paired_outcomes(a, b, split_seeds)
+    n = len(x)
+    endog = np.concatenate([x, y])  # [2P]: A's pairs, then B's
+    exog = np.column_stack([np.ones(2 * n), np.r_[np.ones(n), np.zeros(n)]])  # [2P, 2] intercept, method A
+    _, seed_idx = np.unique(seeds, return_inverse=True)  # [P]
+    n_seeds = int(seed_idx.max()) + 1
+    rows = np.arange(2 * n)
+    cols = np.concatenate([np.tile(seed_idx, 2), n_seeds + np.tile(np.arange(n), 2)])  # seed, then pair dummy
+    vc = sparse.csr_matrix((np.ones(4 * n), (np.tile(rows, 2), cols)), shape=(2 * n, n_seeds + n))  # [2P, S + P]
+    ident = np.r_[np.zeros(n_seeds, int), np.ones(n, int)]  # two variance components: seed, (seed, state)
+    fit = BinomialBayesMixedGLM(endog, exog, vc, ident).fit_vb()
+    mean, sd = float(fit.fe_mean[1]), float(fit.fe_sd[1])
+    return MixedLogit(log_odds=mean, sd=sd, ci_low=mean - 1.96 * sd, ci_high=mean + 1.96 * sd,
+                      p_value=float(2 * stats.norm.sf(abs(mean) / sd)))
+
+
 def rollout_outcomes(records: list[dict]) -> dict[tuple[str, int], dict[tuple[int, int], int]]:
     """Run records (`lowdim_sweep.read_runs`) -> {(method, train_pairs): {(split_seed, rollout_seed): success}}.
     A rollout seed recorded twice in one run, or a (method, train_pairs, split_seed) recorded by two runs, is an
@@ -265,10 +312,11 @@ def rollout_outcomes(records: list[dict]) -> dict[tuple[str, int], dict[tuple[in
 
 ROLLOUT_PAIRED_COLUMNS = ["train_pairs", "comparison", "runs", "pairs", "delta", "boot_ci95_low", "boot_ci95_high",
                           "p_bootstrap", "a_only", "b_only", "p_mcnemar", "p_ttest", "wins", "losses", "ties"]
+MIXED_COLUMNS = ["mixed_log_odds", "mixed_sd", "p_mixed"]  # with mixed=True
 
 
 def rollout_paired_comparisons(records: list[dict], comparisons=None, *, resamples: int = 10_000,
-                               seed: int = 0) -> pd.DataFrame:
+                               seed: int = 0, mixed: bool = False) -> pd.DataFrame:
     """The pairwise comparisons of a results folder's run records (`lowdim_sweep.read_runs`), one row per
     (method A, method B) at each train-pair count where both have runs: the mean difference over matched
     (split seed, initial state) pairs, its hierarchical bootstrap CI and p (`paired_bootstrap`), McNemar's exact
@@ -277,7 +325,8 @@ def rollout_paired_comparisons(records: list[dict], comparisons=None, *, resampl
     comparisons: [(method, baseline)], e.g. `lowdim_sweep.sweep_comparisons(methods)`; None: every pair of
     methods in the order they first appear. Split seeds run by only one of the two methods are left out (as in
     `paired_comparison`, e.g. a sweep still running); within a shared split seed the initial states must match.
-    Columns: ROLLOUT_PAIRED_COLUMNS."""
+    mixed: also fit `mixed_logit` (statsmodels) and add MIXED_COLUMNS.
+    Columns: ROLLOUT_PAIRED_COLUMNS (+ MIXED_COLUMNS)."""
     outcomes = rollout_outcomes(records)
     if comparisons is None:
         methods = list(dict.fromkeys(r["method"] for r in records))
@@ -306,4 +355,7 @@ def rollout_paired_comparisons(records: list[dict], comparisons=None, *, resampl
                          "boot_ci95_high": boot.ci_high, "p_bootstrap": boot.p_value, "a_only": mc.a_only,
                          "b_only": mc.b_only, "p_mcnemar": mc.p_value, "p_ttest": float(t.p_value),
                          "wins": int(t.wins), "losses": int(t.losses), "ties": int(t.ties)})
-    return pd.DataFrame(rows, columns=ROLLOUT_PAIRED_COLUMNS)
+            if mixed:
+                fit = mixed_logit(a, b)
+                rows[-1].update(mixed_log_odds=fit.log_odds, mixed_sd=fit.sd, p_mixed=fit.p_value)
+    return pd.DataFrame(rows, columns=ROLLOUT_PAIRED_COLUMNS + (MIXED_COLUMNS if mixed else []))
