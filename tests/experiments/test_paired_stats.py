@@ -191,3 +191,13 @@ def test_mixed_logit_without_statsmodels_is_a_clear_error(monkeypatch):
     monkeypatch.setattr(stats, "has_statsmodels", lambda: False)
     with pytest.raises(ForkError, match="statsmodels"):
         stats.mixed_logit([1, 0], [0, 0], [0, 0])
+
+
+def test_a_constant_difference_up_to_float_noise_has_no_t_test():
+    from lerobot_fork.experiments.stats import paired_comparison
+
+    # 0.9 - 0.5 and 0.6 - 0.2 differ in the last bit; both are a difference of 0.4 in 50-rollout success rates
+    runs = pd.DataFrame({"train_pairs": [20] * 4, "split_seed": [0, 1, 0, 1], "method": ["A", "A", "B", "B"],
+                         "success": [0.9, 0.6, 0.5, 0.2]})
+    row = paired_comparison(runs, "A", "B").iloc[0]
+    assert row.delta == pytest.approx(0.4) and np.isnan(row.p_value) and row.wins == 2

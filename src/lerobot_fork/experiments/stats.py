@@ -52,7 +52,9 @@ def paired_comparison(runs: pd.DataFrame, method: str, baseline: str) -> pd.Data
             continue
         x, y = a.loc[seeds].to_numpy(float), b.loc[seeds].to_numpy(float)
         d = x - y
-        if len(seeds) > 1 and np.any(d != d[0]):
+        # success rates are multiples of 1/rollouts: differences equal up to float noise are a constant
+        # difference, for which the t-test is undefined (scipy would return a meaningless p near 0)
+        if len(seeds) > 1 and np.ptp(d) > 1e-9:
             p = float(stats.ttest_rel(x, y).pvalue)
         else:
             p = float("nan")  # undefined for one run or a constant difference
