@@ -273,20 +273,31 @@ def sweep_comparisons(methods) -> list[tuple[str, str]]:
 
 def sweep_outputs(records: list[dict], methods) -> tuple[dict[str, str], list[tuple]]:
     """The tables of a sweep, {file name: text}, and its figures, [(file name, plot function, data)]:
-    results.md / .csv, paired.csv, runs.csv, learning_curve.csv, Fig. 1, Fig. 2 (several train-pair counts)
-    and the learning curve."""
+    results.md / .csv, paired.csv (per split seed), paired_rollouts.csv (over split seed and initial state),
+    runs.csv, learning_curve.csv, Fig. 1, Fig. 2 (several train-pair counts) and the learning curve."""
     from lerobot_fork.experiments.figures import (
         plot_learning_curve,
         plot_success_per_method,
         plot_success_vs_pairs,
     )
-    from lerobot_fork.experiments.stats import paired_comparisons, results_markdown, results_table
+    from lerobot_fork.experiments.stats import (
+        paired_comparisons,
+        results_markdown,
+        results_table,
+        rollout_paired_comparisons,
+        to_markdown,
+    )
 
     runs = runs_frame(records)
     table = results_table(runs)
     paired = paired_comparisons(runs, sweep_comparisons(methods))
+    # the same comparisons paired over (split seed, initial state): bootstrap CI and p, McNemar (stats.py says
+    # which to put weight on)
+    by_state = rollout_paired_comparisons(records, sweep_comparisons(methods))
     texts = {"runs.csv": runs[RUN_COLUMNS].to_csv(index=False), "results.csv": table.to_csv(index=False),
-             "paired.csv": paired.to_csv(index=False), "results.md": results_markdown(table, paired)}
+             "paired.csv": paired.to_csv(index=False), "paired_rollouts.csv": by_state.to_csv(index=False),
+             "results.md": results_markdown(table, paired) + "\n## Paired over (split seed, initial state)\n\n"
+             + to_markdown(by_state)}
     figures = [("fig1_success_per_method.png", plot_success_per_method, runs)]
     if runs.train_pairs.nunique() > 1:
         figures.append(("fig2_success_vs_train_pairs.png", plot_success_vs_pairs, table))
