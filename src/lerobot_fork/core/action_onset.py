@@ -100,6 +100,34 @@ class ActionOnsetConfig(Knobs):
 
 
 @numba.njit(cache=True)
+def command_spans(act_f, act_s, disc_cols):
+    """[len(disc_cols)] range of each discrete action column over both attempts."""
+    span = np.zeros(disc_cols.shape[0])
+    for q in range(disc_cols.shape[0]):
+        c = disc_cols[q]
+        mn = min(act_f[:, c].min(), act_s[:, c].min())
+        mx = max(act_f[:, c].max(), act_s[:, c].max())
+        span[q] = mx - mn
+    return span
+
+
+@numba.njit(cache=True)
+def command_disagreement(af_i, act_s, j0, j1, disc_cols, span):
+    """min over success frames j in [j0, j1] (clipped) of max over the discrete columns of
+    |af_i - act_s[j]| / span (0 without discrete columns)."""
+    if disc_cols.shape[0] == 0:
+        return 0.0
+    best = np.inf
+    for j in range(max(j0, 0), min(j1, act_s.shape[0] - 1) + 1):
+        d = 0.0
+        for q in range(disc_cols.shape[0]):
+            if span[q] > 0.0:
+                d = max(d, abs(af_i[disc_cols[q]] - act_s[j, disc_cols[q]]) / span[q])
+        best = min(best, d)
+    return best
+
+
+@numba.njit(cache=True)
 def behaviour_divergence(act_f, act_s, lo, hi, dir_cols, disc_cols, eps, tol, tol_disc, raw_scale, rel_f, rel_s,
                          rel_scale):
     """-> e [Tf] (see module doc). dir_cols / disc_cols: int64 column indices (either may be empty);
@@ -117,12 +145,7 @@ def behaviour_divergence(act_f, act_s, lo, hi, dir_cols, disc_cols, eps, tol, to
         for c in dir_cols:
             ns[j] += act_s[j, c] ** 2
         ns[j] = math.sqrt(ns[j])
-    span = np.zeros(disc_cols.shape[0])
-    for q in range(disc_cols.shape[0]):
-        c = disc_cols[q]
-        mn = min(act_f[:, c].min(), act_s[:, c].min())
-        mx = max(act_f[:, c].max(), act_s[:, c].max())
-        span[q] = mx - mn
+    span = command_spans(act_f, act_s, disc_cols)
     e = np.zeros(tf)
     for i in range(tf):
         j0, j1 = max(lo[i] - tol, 0), min(hi[i] + tol, ts - 1)
@@ -140,15 +163,7 @@ def behaviour_divergence(act_f, act_s, lo, hi, dir_cols, disc_cols, eps, tol, to
                         s += t * t
                     d = 0.5 * math.sqrt(s) * m / (m + eps)
                 best_dir = min(best_dir, d)
-        best_disc = 0.0
-        if disc_cols.shape[0] > 0:
-            best_disc = np.inf
-            for j in range(max(lo[i] - tol_disc, 0), min(hi[i] + tol_disc, ts - 1) + 1):
-                d = 0.0
-                for q in range(disc_cols.shape[0]):
-                    if span[q] > 0.0:
-                        d = max(d, abs(act_f[i, disc_cols[q]] - act_s[j, disc_cols[q]]) / span[q])
-                best_disc = min(best_disc, d)
+        best_disc = command_disagreement(act_f[i], act_s, lo[i] - tol_disc, hi[i] + tol_disc, disc_cols, span)
         e[i] = max(best_dir, best_disc)
         if raw_scale > 0.0 and dir_cols.shape[0] > 0:
             e[i] = max(e[i], _window_min_l2(act_f, act_s, i, j0, j1, dir_cols) / raw_scale)

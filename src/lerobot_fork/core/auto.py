@@ -40,6 +40,7 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
+from lerobot_fork.core.action_onset import command_disagreement, command_spans
 from lerobot_fork.core.align import dtw_ranges
 from lerobot_fork.core.forks import (
     BatchForks,
@@ -153,10 +154,7 @@ def components(xs, xf, as_, af_, lo, hi, dir_cols, disc_cols, eps, tol, tol_disc
     observations; as_ [Ts, A], af_ [Tf, A]: actions, continuous columns scaled."""
     tf, ts = xf.shape[0], xs.shape[0]
     dim, adim = xs.shape[1], as_.shape[1]
-    span = np.zeros(disc_cols.shape[0])
-    for q in range(disc_cols.shape[0]):
-        c = disc_cols[q]
-        span[q] = max(af_[:, c].max(), as_[:, c].max()) - min(af_[:, c].min(), as_[:, c].min())
+    span = command_spans(af_, as_, disc_cols)
     off = xf[0] - xs[0]  # where the two attempts started apart
     out = np.zeros((tf, 4))
     x = np.empty(dim)
@@ -181,15 +179,7 @@ def components(xs, xf, as_, af_, lo, hi, dir_cols, disc_cols, eps, tol, tol_disc
                     a[c] = as_[j, c] + t * (as_[jn, c] - as_[j, c])
                 d, size, st = _point_components(xf[i], af_[i], nf, x, a, dir_cols, off, eps)
                 best_dir, best_size, best_state = min(best_dir, d), min(best_size, size), min(best_state, st)
-        best_disc = 0.0
-        if disc_cols.shape[0] > 0:
-            best_disc = np.inf
-            for j in range(max(lo[i] - tol_disc, 0), min(hi[i] + tol_disc, ts - 1) + 1):
-                d = 0.0
-                for q in range(disc_cols.shape[0]):
-                    if span[q] > 0.0:
-                        d = max(d, abs(af_[i, disc_cols[q]] - as_[j, disc_cols[q]]) / span[q])
-                best_disc = min(best_disc, d)
+        best_disc = command_disagreement(af_[i], as_, lo[i] - tol_disc, hi[i] + tol_disc, disc_cols, span)
         out[i, 0] = best_dir if dir_cols.shape[0] > 0 else 0.0
         out[i, 1] = best_size if dir_cols.shape[0] > 0 else 0.0
         out[i, 2] = best_disc
