@@ -378,6 +378,4 @@ def mine_auto(pairs: Sequence, config: AutoConfig = AutoConfig(), pair_ids: Sequ
                 int(config.discrete_tolerance), int(config.smooth_width), flat["jmap"], flat["d_o"], flat["d_a"],
                 flat["candidates"], tau_s, tau_f, fallback)
     flat["score_raw"][:] = flat["score"][:] = flat["d_a"]
-    batch = batch_forks(pair_ids, config, ts, tf, off, flat, ts.copy(), tau_s, tau_f, fallback)
-    object.__setattr__(batch, "calibration", calibration)
-    return batch
+    return batch_forks(pair_ids, config, ts, tf, off, flat, ts.copy(), tau_s, tau_f, fallback, calibration)

@@ -57,6 +57,7 @@ class BatchForks(Sequence):
     n_valid: np.ndarray  # [P]
     offsets: np.ndarray  # [P+1] into the flat arrays below (success frames)
     flat: dict  # name -> [sum Ts] arrays: jmap, d_o, d_a, d_plus, score_raw, score, candidates
+    calibration: object = None  # what a self-calibrating detector (auto) learned on these data; None otherwise
 
     def __len__(self):
         return len(self.pair_ids)
@@ -81,14 +82,15 @@ def empty_signals(total: int) -> dict:
             "jmap": np.zeros(total, np.int64)}
 
 
-def batch_forks(pair_ids, config, ts, tf, offsets, flat, n_valid, tau_s, tau_f, fallback) -> BatchForks:
+def batch_forks(pair_ids, config, ts, tf, offsets, flat, n_valid, tau_s, tau_f, fallback,
+                calibration=None) -> BatchForks:
     """The BatchForks of a detector's results; each failure keeps min(tf, max(min_prefix, tau_f)) frames."""
     if (n_valid == 0).any():
         k = int(np.argmax(n_valid == 0))
         raise ForkError(f"pair {pair_ids[k]}: no aligned index leaves room for the action chunk and the "
                         f"future offset (alignment {config.align})")
     keep = np.minimum(tf, np.maximum(config.min_prefix, tau_f))
-    return BatchForks(pair_ids, config, ts, tf, tau_s, tau_f, keep, fallback, n_valid, offsets, flat)
+    return BatchForks(pair_ids, config, ts, tf, tau_s, tau_f, keep, fallback, n_valid, offsets, flat, calibration)
 
 
 def _as_2d(x, name, pair_id):

@@ -184,7 +184,7 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
                            skipped, rule=config.rule, config_hash=miner.hash())
     table = to_frame(rows)
     summary = _summary(table, ep_pairs, skipped, miner, config, repo_id, root)
-    calibration = getattr(forks_batch, "calibration", None)
+    calibration = forks_batch.calibration
     summary.update(labels=labels.as_report(), pairing_detail=ep_pairs.as_report(), roles=roles.as_report(),
                    warnings=warnings, calibration=None if calibration is None else calibration.as_report(),
                    code_revision=code_revision())

@@ -95,7 +95,7 @@ def evaluate_forks(repo_id: str, root: Path, presets=(DEFAULT_PRESET,), aligns=(
         for align in (aligns if free else (base.align,)):
             config = base.replace(align=align) if free else base
             forks = mine(arrays, config, [pid for pid, _, _ in truth_pairs], successes=successes, **roles)
-            if getattr(forks, "calibration", None) is not None:
+            if forks.calibration is not None:
                 calibrations[preset] = forks.calibration.as_report()
             for k, (pid, s, f) in enumerate(truth_pairs):
                 true = int(records[f][truth])
