@@ -7,6 +7,7 @@ delta_timestamps, must equal the filtered items key by key, and its stats.json t
 
 from __future__ import annotations
 
+import contextlib
 import doctest
 import json
 
@@ -365,3 +366,23 @@ def test_filter_route_equals_the_curated_route(tmp_path):
     for key in DIMS:
         for stat, value in curated.meta.stats[key].items():
             np.testing.assert_allclose(filtered.meta.stats[key][stat], value, rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize("batched", [False, True])
+def test_batches_equal_items(roots, batched):
+    """`__getitems__` (what a DataLoader calls) gives `[filtered[k] for k in ks]`, through lerobot's per-item path
+    or the batched low-dim items (`batched_items`), padding at the new ends included."""
+    from lerobot_fork.datasets.batched_items import batched_items
+
+    source, _ = roots
+    filtered = FilteredDataset(_open(source, DELTAS["act"]), _table())
+    ks = [45, 0, 51, 65, 12, 40, 51]
+    want = [filtered[k] for k in ks]
+    with batched_items() if batched else contextlib.nullcontext():
+        assert hasattr(LeRobotDataset, "__getitems__") is batched
+        got = filtered.__getitems__(ks)
+    for a, b in zip(want, got, strict=True):
+        assert set(a) == set(b)
+        for key, value in a.items():
+            assert torch.equal(value, b[key]) if torch.is_tensor(value) else value == b[key], key
+    assert got[0][f"{ACTION}_is_pad"].any()  # frame 5 of episode 1 (12 kept) pads at the new end

@@ -1,6 +1,6 @@
 """`lerobot-fork train ARGS`: LeRobot's `lerobot-train ARGS` with the bc_rnn_gmm policy and robosuite_can
-env registered, and delta-timestamp windows gathered from memory (`lerobot_fork.plugins.
-cached_window_queries`, for the run: same batches, ~10x less data time for low-dim sequence training).
+env registered, and low-dim batches gathered from memory (`lerobot_fork.datasets.batched_items`, for the run: the
+same batches as lerobot builds item by item, in ~1/20 of the data time; benchmarks/bench_train.py).
 Example (robomimic's BC-RNN-GMM settings; the batch size is the trainer's):
 
     lerobot-fork train --dataset.repo_id=local/can --dataset.root=DIR --policy.type=bc_rnn_gmm \

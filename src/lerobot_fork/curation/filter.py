@@ -285,10 +285,26 @@ class FilteredDataset(torch.utils.data.Dataset):
         return int(self._offsets[-1])
 
     def __getitem__(self, k: int) -> dict:
+        row, index = self._absolute(k)
+        return self._cut(self._dataset[self._relative(index)], row, index)
+
+    def __getitems__(self, ks) -> list[dict]:
+        """A batch (torch's batched-fetch protocol): through the wrapped dataset's own `__getitems__` where it
+        has one (`lerobot_fork.datasets.batched_items`), then cut as `__getitem__` cuts each item."""
+        located = [self._absolute(k) for k in ks]
+        relative = [self._relative(index) for _, index in located]
+        batched = getattr(self._dataset, "__getitems__", None)
+        items = batched(relative) if batched is not None else [self._dataset[i] for i in relative]
+        return [self._cut(item, row, index) for item, (row, index) in zip(items, located, strict=True)]
+
+    def _absolute(self, k: int) -> tuple[int, int]:
+        """Item k -> (kept-episode row, absolute index of its frame)."""
         row, position = self._locate(k)
+        return row, int(self._ep_start[row]) + position
+
+    def _cut(self, item: dict, row: int, index: int) -> dict:
+        """lerobot's item at absolute frame `index`, with windows past the episode's new end padded."""
         start, keep = int(self._ep_start[row]), int(self._ep_keep[row])
-        index = start + position  # absolute index of the frame
-        item = self._dataset[self._relative(index)]
         if keep == self._ep_full[row] or not self._delta:
             return item  # lerobot already pads at this (real) end
         end = start + keep  # the new end, exclusive

@@ -12,8 +12,8 @@ a `with` block:
   (`drop_n_last_frames` of the policy, shuffle, seed), so episode ends are the new ends and resume still works.
 
 Everything else (config parsing, policy, optimizer, accelerate, checkpoints) is lerobot-train's; the Python
-entry point also runs it inside `lerobot_fork.plugins.cached_window_queries()` (low-dim windows from memory,
-lerobot's own method restored afterwards). Entry points:
+entry point also runs it inside `lerobot_fork.datasets.batched_items.batched_items()` (low-dim batches from
+memory, `FilteredDataset.__getitems__` passing each batch through them; lerobot as it was afterwards). Entry points:
 `train_with_filter(cfg_args, table_path)` in Python, `lerobot-fork train-filtered --filter.table=PATH ARGS` on
 the command line (ARGS are lerobot-train's), and recipes/vla_finetune/finetune.py.
 
