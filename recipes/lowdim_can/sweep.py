@@ -14,6 +14,15 @@ Presets:
              BC-success also gets a learning curve (3 checkpoints, 20 rollouts each) on split seed 0.
              9,000 steps: the 15,000-step BC-success learning curve measured here read 0/20 at 3,000,
              18/20 at 6,000, 20/20 at 9,000, 18/20 at 12,000, 48/50 at 15,000 steps.
+  cpu-data-efficiency
+             issue 14's sweep on the operator family (mixed failure modes): BC-all, BC-success, CoP-prefix (the
+             default detector, auto), CoP-prefix-paper (the paper's rule, time alignment), Midpoint-prefix,
+             CoP+16 (the auto fork + 16 frames) x 5 split seeds x 20 / 50 train pairs = 60 runs, cpu-small's
+             policy and trainer, 50 rollouts, no learning curves. Data:
+               lerobot-fork generate can-paired --family operator --pairs 100 --seed 23 \
+                   --failure-modes toss,knock,dropback,hesitate --out outputs/gen/operator_mixed_s23.hdf5
+               lerobot-fork convert robomimic --hdf5 outputs/gen/operator_mixed_s23.hdf5 --repo-id local/op23 \
+                   --root outputs/ds/operator_mixed_s23
   smoke      a few steps and two rollouts, to check the plumbing (tests run it).
 """
 
@@ -31,6 +40,11 @@ PRESETS = {
     "cpu-small": dict(methods=("BC-all", "BC-success", "CoP-prefix", "Midpoint-prefix", "Shuffled-prefix"),
                       split_seeds=(0, 1, 2), train_pairs=(80,), rnn_hidden_dim=128, lr=1e-3, steps=9_000,
                       rollouts=50, curve_points=3, curve_rollouts=20, parallel_runs=2, threads=1, workers=1),
+    "cpu-data-efficiency": dict(methods=("BC-all", "BC-success", "CoP-prefix", "CoP-prefix-paper",
+                                         "Midpoint-prefix", "CoP+16"),
+                                split_seeds=(0, 1, 2, 3, 4), train_pairs=(20, 50), preset="auto", align=None,
+                                rnn_hidden_dim=128, lr=1e-3, steps=9_000, rollouts=50, curve_points=0,
+                                parallel_runs=2, threads=1, workers=1),
     "smoke": dict(methods=("BC-success", "CoP-prefix"), split_seeds=(0,), rnn_hidden_dim=16, lr=1e-3, steps=4,
                   batch_size=8, rollouts=2, horizon=30, workers=1, curve_points=2, curve_rollouts=1),
 }
@@ -47,7 +61,7 @@ def main(argv=None):
     ap.add_argument("--split-seeds", nargs="+", type=int)
     ap.add_argument("--steps", type=int, help="override the preset's training steps")
     ap.add_argument("--curve-points", type=int, help="override the preset's learning-curve checkpoints")
-    ap.add_argument("--fork-preset", help="fork-miner preset of the CoP-derived methods (default: paper)")
+    ap.add_argument("--fork-preset", help="fork-miner preset of the CoP-derived methods (default: the preset's)")
     ap.add_argument("--align", choices=["time", "dtw"], help="alignment of that preset (default: time)")
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--workers", type=int, help="rollout worker processes per run")

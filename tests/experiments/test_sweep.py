@@ -79,3 +79,39 @@ def test_read_runs_reads_both_layouts_and_refuses_a_run_recorded_twice(tmp_path)
     (runs / "n80_s1_A.json").write_text(json.dumps(_record("n80_s1_A", "A", 1, 0.9)))
     with pytest.raises(ForkError, match="n80_s1_A is recorded twice"):
         read_runs(tmp_path)
+
+
+def _recipe():
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location("sweep_recipe", Path(__file__).parents[2] / "recipes/lowdim_can/sweep.py")
+    recipe = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(recipe)
+    return recipe
+
+
+def test_data_efficiency_preset_mines_each_cop_method_with_its_own_rule(can_sample, tmp_path, monkeypatch):
+    """cpu-data-efficiency: CoP-prefix and CoP+16 with the default detector (auto, its own alignment),
+    CoP-prefix-paper with the paper's rule and time alignment; 6 methods x 5 split seeds x 20 / 50 pairs."""
+    import lerobot_fork.curation.curate as curate_module
+
+    preset = _recipe().PRESETS["cpu-data-efficiency"]
+    cfg = SweepConfig(repo_id="local/can_sample", root=str(can_sample), out=str(tmp_path / "sweep"), **preset)
+    assert len(cfg.methods) * len(cfg.split_seeds) * len(cfg.train_pairs) == 60
+    seen = {}
+
+    class Stop(Exception):
+        pass
+
+    def fake_curate(repo_id, root, out_id, out_root, config, **kwargs):
+        config.miner()  # a valid detector config (auto has no align knob: None leaves it alone)
+        seen[config.rule if config.preset == "auto" else "paper"] = (config.preset, config.align)
+        raise Stop
+
+    monkeypatch.setattr(curate_module, "curate", fake_curate)
+    for method in ("CoP-prefix", "CoP-prefix-paper", "CoP+16"):
+        with pytest.raises(Stop):
+            lowdim_sweep.run_one(cfg, 3, 0, method)
+    assert seen == {"cop_prefix": ("auto", None), "late+16": ("auto", None), "paper": ("paper", "time")}
+    assert ("CoP-prefix", "CoP-prefix-paper") in lowdim_sweep.sweep_comparisons(cfg.methods)

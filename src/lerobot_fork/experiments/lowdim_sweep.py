@@ -36,11 +36,15 @@ METHOD_RULES = {  # paper name -> curation rule
     "BC-success-equal-transitions": "bc_success_equal_transitions",
     "Mismatched-fork-prefix": "mismatched_fork_prefix",
     "CoP+16": "late+16",
+    "CoP-prefix-paper": "cop_prefix",
 }
+# Methods mined with their own fork preset and alignment instead of the sweep's (`SweepConfig.preset`, `align`):
+# the paper's rule beside the default detector in one sweep.
+METHOD_PRESETS = {"CoP-prefix-paper": ("paper", "time")}
 COMPARISONS = [("CoP-prefix", "BC-all"), ("CoP-prefix", "BC-success"), ("CoP-prefix", "Midpoint-prefix"),
                ("CoP-prefix", "Shuffled-prefix"), ("BC-success", "BC-all"),
                ("CoP-prefix", "Global-median-prefix"), ("CoP-prefix", "BC-success-equal-transitions"),
-               ("CoP+16", "CoP-prefix")]
+               ("CoP+16", "CoP-prefix"), ("CoP-prefix", "CoP-prefix-paper"), ("CoP-prefix-paper", "BC-success")]
 
 
 @dataclass(frozen=True)
@@ -51,8 +55,8 @@ class SweepConfig:
     methods: tuple = ("BC-all", "BC-success", "CoP-prefix", "Midpoint-prefix", "Shuffled-prefix")
     split_seeds: tuple = (0, 1, 2)
     train_pairs: tuple = (80,)
-    preset: str = "paper"  # fork-miner preset for CoP-derived rules
-    align: str = "time"
+    preset: str = "paper"  # fork-miner preset for CoP-derived rules (METHOD_PRESETS name their own)
+    align: str | None = "time"  # that preset's alignment; None = the preset's own
     # policy and trainer (lerobot-train arguments)
     rnn_hidden_dim: int = 400
     rnn_num_layers: int = 2
@@ -157,8 +161,9 @@ def run_one(cfg: SweepConfig, n_train: int, seed: int, method: str) -> dict:
     root = Path(cfg.root)
     train_ids, held = split_pairs(_pair_ids(root), n_train, seed)
     data_root = run_dir / "data"
+    preset, align = METHOD_PRESETS.get(method, (cfg.preset, cfg.align))
     cur = curate(cfg.repo_id, root, f"local/{rid}", data_root,
-                 CurateConfig(rule=METHOD_RULES[method], preset=cfg.preset, align=cfg.align, seed=seed,
+                 CurateConfig(rule=METHOD_RULES[method], preset=preset, align=align, seed=seed,
                               train_pairs=tuple(train_ids)), report=False, progress=False)
     curve = method in cfg.curve_methods and seed == cfg.split_seeds[0] and cfg.curve_points > 0
     save_freq = max(1, cfg.steps // cfg.curve_points) if curve else cfg.steps
@@ -186,7 +191,9 @@ def run_one(cfg: SweepConfig, n_train: int, seed: int, method: str) -> dict:
         "curated": {"episodes": cur.summary["episodes_out"], "frames": cur.summary["frames_out"],
                     "kept_fraction_of_failed": cur.summary["kept_fraction_of_failed"],
                     "dataset_sha256": dataset_hash(data_root), "config_hash": cur.summary["config_hash"],
-                    "curation_hash": cur.summary["curation_hash"]},
+                    "curation_hash": cur.summary["curation_hash"], "preset": preset, "align": align,
+                    "fallback_rate": cur.summary.get("fallback_rate"),
+                    "fork_error": cur.summary.get("fork_error")},  # mined vs the generator's forks, train pairs
         "source_dataset_sha256": json.loads((root / "meta" / "lerobot_fork.json").read_text())["source"]["sha256"],
         "config": asdict(cfg), "lerobot_fork_version": __version__, "code_revision": code_revision(),
         "seconds": {"train": train_s, "eval": eval_s, "total": time.perf_counter() - t0},
