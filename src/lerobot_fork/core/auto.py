@@ -149,41 +149,47 @@ def _point_components(xf_i, af_i, nf, x, a, dir_cols, off, eps):
 
 
 @numba.njit(cache=True)
+def frame_components(xs, as_, xf_i, af_i, off, lo_i, hi_i, dir_cols, disc_cols, span, eps, tol, tol_disc, x, a):
+    """(direction, size, command, state) of one failure frame (xf_i [D], af_i [A]) against the success frames
+    within tol of its aligned range [lo_i, hi_i] (module doc, step 3); x [D], a [A]: scratch."""
+    ts, dim, adim = xs.shape[0], xs.shape[1], as_.shape[1]
+    nf = 0.0
+    for c in dir_cols:
+        nf += af_i[c] ** 2
+    nf = math.sqrt(nf)
+    j0, j1 = max(lo_i - tol, 0), min(hi_i + tol, ts - 1)
+    best_dir, best_size, best_state = np.inf, np.inf, np.inf
+    for j in range(j0, j1 + 1):
+        # the frame itself, then the point of its segment nearest the failure frame (t 0: the frame again)
+        d, size, st = _point_components(xf_i, af_i, nf, xs[j], as_[j], dir_cols, off, eps)
+        best_dir, best_size, best_state = min(best_dir, d), min(best_size, size), min(best_state, st)
+        t = _segment_t(xf_i, xs, j, j1)
+        if t > 0.0:
+            jn = min(j + 1, ts - 1)
+            for k in range(dim):
+                x[k] = xs[j, k] + t * (xs[jn, k] - xs[j, k])
+            for c in range(adim):
+                a[c] = as_[j, c] + t * (as_[jn, c] - as_[j, c])
+            d, size, st = _point_components(xf_i, af_i, nf, x, a, dir_cols, off, eps)
+            best_dir, best_size, best_state = min(best_dir, d), min(best_size, size), min(best_state, st)
+    best_disc = command_disagreement(af_i, as_, lo_i - tol_disc, hi_i + tol_disc, disc_cols, span)
+    has_dir = dir_cols.shape[0] > 0
+    return best_dir if has_dir else 0.0, best_size if has_dir else 0.0, best_disc, best_state
+
+
+@numba.njit(cache=True)
 def components(xs, xf, as_, af_, lo, hi, dir_cols, disc_cols, eps, tol, tol_disc):
     """[Tf, 4] divergence components of failure frames (module doc, step 3). xs [Ts, D], xf [Tf, D]: scaled
     observations; as_ [Ts, A], af_ [Tf, A]: actions, continuous columns scaled."""
-    tf, ts = xf.shape[0], xs.shape[0]
-    dim, adim = xs.shape[1], as_.shape[1]
+    tf, dim, adim = xf.shape[0], xs.shape[1], as_.shape[1]
     span = command_spans(af_, as_, disc_cols)
     off = xf[0] - xs[0]  # where the two attempts started apart
     out = np.zeros((tf, 4))
     x = np.empty(dim)
     a = np.empty(adim)
     for i in range(tf):
-        nf = 0.0
-        for c in dir_cols:
-            nf += af_[i, c] ** 2
-        nf = math.sqrt(nf)
-        j0, j1 = max(lo[i] - tol, 0), min(hi[i] + tol, ts - 1)
-        best_dir, best_size, best_state = np.inf, np.inf, np.inf
-        for j in range(j0, j1 + 1):
-            # the frame itself, then the point of its segment nearest the failure frame (t 0: the frame again)
-            d, size, st = _point_components(xf[i], af_[i], nf, xs[j], as_[j], dir_cols, off, eps)
-            best_dir, best_size, best_state = min(best_dir, d), min(best_size, size), min(best_state, st)
-            t = _segment_t(xf[i], xs, j, j1)
-            if t > 0.0:
-                jn = min(j + 1, ts - 1)
-                for k in range(dim):
-                    x[k] = xs[j, k] + t * (xs[jn, k] - xs[j, k])
-                for c in range(adim):
-                    a[c] = as_[j, c] + t * (as_[jn, c] - as_[j, c])
-                d, size, st = _point_components(xf[i], af_[i], nf, x, a, dir_cols, off, eps)
-                best_dir, best_size, best_state = min(best_dir, d), min(best_size, size), min(best_state, st)
-        best_disc = command_disagreement(af_[i], as_, lo[i] - tol_disc, hi[i] + tol_disc, disc_cols, span)
-        out[i, 0] = best_dir if dir_cols.shape[0] > 0 else 0.0
-        out[i, 1] = best_size if dir_cols.shape[0] > 0 else 0.0
-        out[i, 2] = best_disc
-        out[i, 3] = best_state
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = frame_components(
+            xs, as_, xf[i], af_[i], off, lo[i], hi[i], dir_cols, disc_cols, span, eps, tol, tol_disc, x, a)
     return out
 
 
