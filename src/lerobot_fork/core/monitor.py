@@ -1,0 +1,244 @@
+"""Runtime fork monitor (issue 15; not in the paper, which leaves runtime use open, Sec. VI): watch an attempt
+while it runs and alarm when it leaves what successful attempts do, with the `auto` detector's signals.
+
+Library: safe reference attempts (successes and the mined pre-fork prefixes of failures), with the units the
+`auto` detector calibrates on the successes (`auto.calibrate`: one unit per observation and action column and
+per divergence component, from success-vs-success comparisons), so the monitor holds no constant in any
+dataset's units.
+
+Per attempt (streaming, no look-ahead):
+1. At reset, the `neighbours` references whose first observation is nearest the attempt's (scaled).
+2. Each step t, for each of them, an open-begin-fixed, open-end DTW row over the reference's frames with steps
+   (1,0) (1,1) (1,2) (the reference pauses, keeps pace or runs up to twice as fast): every path to (t, j) has
+   t + 1 cells, so the aligned frame j*(t) = argmin_j D_t[j] compares costs of equal length.
+3. e_k(t): the `auto` divergence of the step's observation and the action about to be taken against reference k
+   around j*(t) (direction, size, command, state; each over its null unit; the largest), e(t) = min_k e_k(t):
+   the step is as far from the library as from its nearest aligned reference.
+4. Score S(t) = max(0, S(t-1) + e(t) - 1), the one-sided CUSUM `auto` mines with; alarm when S(t) > threshold.
+
+Threshold (`calibrate_threshold`): split conformal on held-out successful attempts: with n of them, the
+ceil((n + 1)(1 - alpha))-th smallest of their max_t S(t); a new successful attempt exchangeable with them then
+raises an alarm with probability <= alpha. Fewer than 1/alpha - 1 attempts: no finite threshold, an error.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+
+import numba
+import numpy as np
+
+from lerobot_fork.core.auto import AutoConfig, Calibration, calibrate, frame_components
+from lerobot_fork.errors import ForkError
+
+
+@dataclass(frozen=True)
+class MonitorConfig:
+    neighbours: int = 5  # references followed per attempt (nearest initial observations)
+    alpha: float = 0.05  # target false-alarm rate on successful attempts (conformal threshold)
+    detector: AutoConfig = AutoConfig()  # units, tolerances and action_eps (the `auto` detector's)
+
+    def __post_init__(self):
+        if self.neighbours < 1 or not 0.0 < self.alpha < 1.0:
+            raise ForkError(f"neighbours >= 1 and alpha in (0, 1) required, got {self.neighbours}, {self.alpha}")
+
+
+@dataclass(frozen=True)
+class Library:
+    """Reference attempts, padded: obs [N, L, D] scaled by the null units, act [N, L, A] (continuous columns
+    scaled), lengths [N]; what the null calibrated; the conformal threshold once calibrated."""
+
+    obs: np.ndarray  # [N, L, D] observations / calibration.obs_scale (padding: 0)
+    act: np.ndarray  # [N, L, A] actions, continuous columns / calibration.act_scale
+    lengths: np.ndarray  # [N] int64
+    is_success: np.ndarray  # [N] bool: a success (False: a failure's safe prefix)
+    calibration: Calibration
+    dir_cols: np.ndarray  # [C] int64 continuous action columns
+    disc_cols: np.ndarray  # [Q] int64 discrete action columns
+    span: np.ndarray  # [Q] range of each discrete column over the library
+    config: MonitorConfig = MonitorConfig()
+    threshold: float = math.inf  # alarm when S(t) > threshold (calibrate_threshold)
+    threshold_info: dict = field(default_factory=dict, compare=False)
+
+    @property
+    def initial(self) -> np.ndarray:
+        return self.obs[:, 0]  # [N, D]
+
+    def scale(self, obs: np.ndarray, act: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Raw observations [T, D] and actions [T, A] in the library's units."""
+        x = np.asarray(obs, np.float64) / self.calibration.obs_scale
+        a = np.array(act, np.float64)
+        a[..., self.dir_cols] /= self.calibration.act_scale[self.dir_cols]
+        return x, a
+
+
+def build_library(references: Sequence, is_success: Sequence[bool], dir_cols, disc_cols,
+                  config: MonitorConfig = MonitorConfig()) -> Library:
+    """references [(obs [T, D], act [T, A]), ...]; the successes (>= 2) calibrate the units (`auto.calibrate`)."""
+    is_success = np.asarray(is_success, bool)
+    if len(references) != len(is_success):
+        raise ForkError(f"{len(references)} references but {len(is_success)} success flags")
+    successes = [references[k] for k in np.flatnonzero(is_success)]
+    dir_cols = np.asarray(dir_cols, np.int64)
+    disc_cols = np.asarray(disc_cols, np.int64)
+    calibration = calibrate(successes, dir_cols, disc_cols, config.detector)
+    lengths = np.array([len(o) for o, _ in references], np.int64)
+    if (lengths < 1).any():
+        raise ForkError(f"reference {int(np.argmin(lengths))} is empty")
+    dim, adim = references[0][0].shape[1], references[0][1].shape[1]
+    obs = np.zeros((len(references), lengths.max(), dim))
+    act = np.zeros((len(references), lengths.max(), adim))
+    for k, (o, a) in enumerate(references):
+        obs[k, :len(o)] = np.asarray(o, np.float64) / calibration.obs_scale
+        act[k, :len(a)] = a
+    act[..., dir_cols] /= calibration.act_scale[dir_cols]
+    span = np.zeros(len(disc_cols))
+    if len(disc_cols):
+        stacked = np.concatenate([np.asarray(a, np.float64)[:, disc_cols] for _, a in references])
+        span = stacked.max(0) - stacked.min(0)
+    return Library(obs, act, lengths, is_success, calibration, dir_cols, disc_cols, span, config)
+
+
+@numba.njit(cache=True)
+def _step(obs, act, lengths, refs, offs, acc, x_t, a_t, t, unit, dir_cols, disc_cols, span, eps, tol, tol_disc,
+          aligned):
+    """One step for the followed references refs [K]: updates acc [K, L] (DTW rows) and aligned [K] in place;
+    -> e(t) = min_k e_k(t)."""
+    dim, adim = obs.shape[2], act.shape[2]
+    x = np.empty(dim)
+    a = np.empty(adim)
+    best = np.inf
+    for q in range(refs.shape[0]):
+        k = refs[q]
+        n = lengths[k]
+        row = acc[q]
+        # DTW row t from row t-1 (kept in `row`), right to left so that row[j-1], row[j-2] are still t-1's
+        for j in range(n - 1, -1, -1):
+            d = 0.0
+            for c in range(dim):
+                u = x_t[c] - obs[k, j, c]
+                d += u * u
+            if t == 0:
+                row[j] = d if j == 0 else np.inf
+            else:
+                m = row[j]
+                if j >= 1:
+                    m = min(m, row[j - 1])
+                if j >= 2:
+                    m = min(m, row[j - 2])
+                row[j] = d + m
+        jstar = 0
+        for j in range(1, n):
+            if row[j] < row[jstar]:
+                jstar = j
+        aligned[q] = jstar
+        comp = frame_components(obs[k, :n], act[k, :n], x_t, a_t, offs[q], jstar, jstar, dir_cols, disc_cols, span,
+                                eps, tol, tol_disc, x, a)  # (direction, size, command, state)
+        e = 0.0
+        for c in range(4):
+            if unit[c] > 0.0:
+                e = max(e, comp[c] / unit[c])
+        best = min(best, e)
+    return best
+
+
+@numba.njit(cache=True)
+def _run(obs, act, lengths, refs, offs, acc, xs, as_, t0, s0, unit, dir_cols, disc_cols, span, eps, tol, tol_disc,
+         e_out, s_out, aligned_out):
+    """Steps t0 .. t0 + len(xs) - 1 of one attempt (the compiled loop behind `episode_scores` and `Monitor`)."""
+    s = s0
+    aligned = np.zeros(refs.shape[0], np.int64)
+    for i in range(xs.shape[0]):
+        e = _step(obs, act, lengths, refs, offs, acc, xs[i], as_[i], t0 + i, unit, dir_cols, disc_cols, span, eps,
+                  tol, tol_disc, aligned)
+        s = max(0.0, s + e - 1.0)
+        e_out[i] = e
+        s_out[i] = s
+        aligned_out[i] = aligned
+    return s
+
+
+class Monitor:
+    """Streaming monitor over a library: `reset(obs0)`, then `step(obs, action)` once per control step, before the
+    action is executed (obs: what the policy saw; action: what it is about to do), -> (score, alarm)."""
+
+    def __init__(self, library: Library):
+        self.library = library
+        self.refs = np.zeros(0, np.int64)
+        self.t = 0
+
+    def reset(self, obs0) -> None:
+        lib = self.library
+        x0 = np.asarray(obs0, np.float64) / lib.calibration.obs_scale  # [D]
+        d = ((lib.initial - x0) ** 2).sum(1)  # [N]
+        self.refs = np.argsort(d, kind="stable")[: lib.config.neighbours].astype(np.int64)  # [K]
+        self.offs = x0[None] - lib.initial[self.refs]  # [K, D] where the attempt started apart from each
+        self.acc = np.full((len(self.refs), lib.obs.shape[1]), np.inf)
+        self.t, self.score, self.alarmed_at = 0, 0.0, None
+        self.aligned = np.zeros(len(self.refs), np.int64)
+
+    def step(self, obs, action) -> tuple[float, bool]:
+        if self.refs.size == 0:
+            raise ForkError("Monitor.step before Monitor.reset")
+        lib = self.library
+        x, a = lib.scale(np.asarray(obs)[None], np.asarray(action)[None])
+        e, s, al = np.zeros(1), np.zeros(1), np.zeros((1, len(self.refs)), np.int64)
+        self.score = _run(lib.obs, lib.act, lib.lengths, self.refs, self.offs, self.acc, x, a, self.t, self.score,
+                          lib.calibration.unit, lib.dir_cols, lib.disc_cols, lib.span, lib.config.detector.action_eps,
+                          lib.config.detector.tolerance, lib.config.detector.discrete_tolerance, e, s, al)
+        self.e, self.aligned = float(e[0]), al[0]
+        self.t += 1
+        alarm = self.score > lib.threshold
+        if alarm and self.alarmed_at is None:
+            self.alarmed_at = self.t - 1
+        return self.score, bool(alarm)
+
+
+def episode_scores(library: Library, obs, act) -> dict:
+    """A whole recorded attempt (obs [T, D], act [T, A]) at once: e [T], score [T], aligned [T, K], refs [K],
+    alarm (first step with score > threshold, or None): what `Monitor` gives step by step."""
+    monitor = Monitor(library)
+    monitor.reset(np.asarray(obs)[0])
+    lib = library
+    x, a = lib.scale(obs, act)
+    n = len(x)
+    e, s, al = np.zeros(n), np.zeros(n), np.zeros((n, len(monitor.refs)), np.int64)
+    _run(lib.obs, lib.act, lib.lengths, monitor.refs, monitor.offs, monitor.acc, x, a, 0, 0.0, lib.calibration.unit,
+         lib.dir_cols, lib.disc_cols, lib.span, lib.config.detector.action_eps, lib.config.detector.tolerance,
+         lib.config.detector.discrete_tolerance, e, s, al)
+    over = np.flatnonzero(s > lib.threshold)
+    return {"e": e, "score": s, "aligned": al, "refs": monitor.refs, "alarm": int(over[0]) if over.size else None}
+
+
+def conformal_threshold(maxima: np.ndarray, alpha: float) -> float:
+    """The ceil((n + 1)(1 - alpha))-th smallest of n calibration maxima (split conformal); a ForkError when n is
+    too small for alpha (that rank exceeds n)."""
+    maxima = np.sort(np.asarray(maxima, np.float64))
+    n = len(maxima)
+    rank = math.ceil((n + 1) * (1.0 - alpha))
+    if rank > n:
+        raise ForkError(f"{n} calibration attempts cannot bound the false-alarm rate at alpha={alpha}: at least "
+                        f"{math.ceil(1.0 / alpha) - 1} are needed")
+    return float(maxima[rank - 1])
+
+
+def calibrate_threshold(library: Library, successes: Sequence, alpha: float | None = None) -> Library:
+    """The library with its alarm threshold set from held-out successful attempts [(obs, act), ...] (never in the
+    library): the conformal quantile of their max_t S(t) at `alpha` (default: the library config's)."""
+    alpha = library.config.alpha if alpha is None else alpha
+    open_lib = replace(library, threshold=math.inf)
+    maxima = np.array([episode_scores(open_lib, o, a)["score"].max() for o, a in successes])
+    return with_alpha(replace(library, threshold_info={"calibration_maxima": maxima.tolist()}), alpha)
+
+
+def with_alpha(library: Library, alpha: float) -> Library:
+    """The calibrated library with the threshold for another false-alarm rate (same calibration attempts)."""
+    maxima = np.asarray(library.threshold_info.get("calibration_maxima", ()), np.float64)
+    if not maxima.size:
+        raise ForkError("the library has no calibration attempts (calibrate_threshold first)")
+    threshold = conformal_threshold(maxima, alpha)
+    info = {"alpha": alpha, "calibration_attempts": len(maxima), "threshold": threshold,
+            "calibration_alarm_rate": float(np.mean(maxima > threshold)), "calibration_maxima": maxima.tolist()}
+    return replace(library, config=replace(library.config, alpha=alpha), threshold=threshold, threshold_info=info)
