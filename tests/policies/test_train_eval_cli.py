@@ -127,3 +127,27 @@ def test_plain_lerobot_train_then_eval_with_discover_packages_path(make_dataset,
 def test_lerobot_fork_train_help_is_lerobot_trains_help():
     out = run([sys.executable, "-m", "lerobot_fork.cli", "train", "--help"])
     assert "--policy.type" in out and "--dataset.repo_id" in out
+
+
+def test_monitor_stop_on_alarm_ends_an_episode_inside_lerobot_eval(make_dataset, tmp_path):
+    """A library of still attempts far from anything the robot does alarms at the first step: with
+    --monitor.stop_on_alarm=true lerobot-eval's episode ends there, unsuccessful, and the trace says stopped."""
+    import numpy as np
+
+    from lerobot_fork.core.monitor import build_library, calibrate_threshold
+    from lerobot_fork.monitor.library_io import save_library
+
+    root = make_dataset()
+    log = run([sys.executable, "-m", "lerobot_fork.cli", "train", "--dataset.repo_id=local/ds",
+               f"--dataset.root={root}", *TINY_POLICY, *TRAIN, f"--output_dir={tmp_path / 'train'}"])
+    model = check_checkpoint(tmp_path / "train", log)
+    rng = np.random.default_rng(0)
+    still = [(5.0 + 0.01 * rng.normal(size=(30, 23)), 0.01 * rng.normal(size=(30, 7))) for _ in range(40)]
+    library = calibrate_threshold(build_library(still[:20], [True] * 20, range(6), (6,)), still[20:], alpha=0.1)
+    save_library(library, tmp_path / "lib", {"state_keys": ["observation.state", "observation.environment_state"]})
+    run([sys.executable, "-m", "lerobot_fork.cli", "eval", f"--policy.path={model}", f"--env.env_args_path={root}",
+         *EVAL, f"--output_dir={tmp_path / 'eval'}", f"--monitor.library={tmp_path / 'lib'}",
+         "--monitor.stop_on_alarm=true"])
+    check_eval(tmp_path / "eval")
+    traces = [json.loads(p.read_text()) for p in sorted((tmp_path / "eval" / "monitor").glob("episode_*.json"))]
+    assert len(traces) == 1 and traces[0]["stopped"] and traces[0]["alarm_step"] == 0 and traces[0]["steps"] == 1

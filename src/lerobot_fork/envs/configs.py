@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass, field
 
 import gymnasium as gym
@@ -35,6 +34,15 @@ class RobosuiteCanEnvConfig(EnvConfig):
     render_camera: str | None = None
     # Rendered frame size (square) when render_camera is set.
     render_size: int = 128
+    # Runtime fork monitor (lerobot_fork.monitor): a library folder (`lerobot-fork monitor build`); None: off.
+    # `lerobot-fork eval --monitor.library=DIR` sets it.
+    monitor_library: str | None = None
+    # False-alarm rate of the monitor's threshold (None: the library's).
+    monitor_alpha: float | None = None
+    # End an episode at the monitor's first alarm (reported as stopped: a predicted failure).
+    monitor_stop_on_alarm: bool = False
+    # Where each episode's monitor trace is written (episode_<seed>.json); None: not written.
+    monitor_record_dir: str | None = None
     features: dict[str, PolicyFeature] = field(
         default_factory=lambda: {
             ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(ACTION_DIM,)),
@@ -66,9 +74,20 @@ class RobosuiteCanEnvConfig(EnvConfig):
             "render_size": self.render_size,
         }
 
-    def make_env(self) -> RobosuiteCanEnv:
-        """One env, no vectorisation."""
-        return RobosuiteCanEnv(**self.gym_kwargs)
+    def make_env(self) -> gym.Env:
+        """One env, no vectorisation (wrapped in the monitor when `monitor_library` is set)."""
+        env = RobosuiteCanEnv(**self.gym_kwargs)
+        if self.monitor_library is None:
+            return env
+        from lerobot_fork.monitor.gym_wrapper import MonitoredEnv
+        from lerobot_fork.monitor.library_io import load_library, observation_keys
+        from lerobot_fork.core.monitor import with_alpha
+
+        library = load_library(self.monitor_library)
+        if self.monitor_alpha is not None:
+            library = with_alpha(library, self.monitor_alpha)
+        return MonitoredEnv(env, library, observation_keys(self.monitor_library, self.features_map),
+                            stop_on_alarm=self.monitor_stop_on_alarm, record_dir=self.monitor_record_dir)
 
     def create_envs(
         self, n_envs: int, use_async_envs: bool = False
@@ -80,7 +99,7 @@ class RobosuiteCanEnvConfig(EnvConfig):
         """
         from lerobot.envs.utils import freeze_after_episode_end
 
-        factory = freeze_after_episode_end(functools.partial(RobosuiteCanEnv, **self.gym_kwargs))
+        factory = freeze_after_episode_end(self.make_env)
         if use_async_envs and n_envs > 1:
             vec = gym.vector.AsyncVectorEnv(
                 [factory] * n_envs, context="forkserver", autoreset_mode=gym.vector.AutoresetMode.SAME_STEP
