@@ -267,6 +267,34 @@ def collect_runs(out: Path) -> pd.DataFrame:
     return runs_frame(read_runs(out))
 
 
+FORK_COLUMNS = ["pairs", "median_abs", "within_8", "late_4", "late_8", "worst_late", "worst_early", "kept_prefork"]
+
+
+def _cuts_at_forks(rule: str) -> bool:
+    """A rule whose cut follows the mined forks (the others mine too, but keep or cut regardless of them)."""
+    return rule in ("cop_prefix", "mismatched_fork_prefix") or rule.startswith("late+")
+
+
+def fork_accuracy_frame(records: list[dict]) -> pd.DataFrame:
+    """One row per run whose rule cuts at the mined forks on data with true forks: the detector's accuracy on the run's
+    train failures (`curate`'s summary, mined fork vs the generator's), with the run's preset."""
+    rows = [{"run_id": r["run_id"], "method": r["method"], "train_pairs": r["train_pairs"],
+             "split_seed": r["split_seed"], "preset": r["curated"].get("preset"),
+             "truth": r["curated"]["fork_error"].get("truth"),
+             **{k: r["curated"]["fork_error"].get(k) for k in FORK_COLUMNS}}
+            for r in records if (r.get("curated") or {}).get("fork_error") and _cuts_at_forks(r.get("rule", ""))]
+    return pd.DataFrame(rows)
+
+
+def fork_accuracy_markdown(frame: pd.DataFrame) -> str:
+    """Per train-pair count and method: runs, the preset, and the mean over runs of each accuracy figure."""
+    from lerobot_fork.experiments.stats import to_markdown
+
+    means = frame.groupby(["train_pairs", "method", "preset", "truth"], sort=True)[FORK_COLUMNS[1:]].mean()
+    table = frame.groupby(["train_pairs", "method", "preset", "truth"], sort=True).size().rename("runs").to_frame()
+    return to_markdown(table.join(means).reset_index())
+
+
 def learning_curves(records: list[dict]) -> pd.DataFrame:
     """One row per checkpoint of every run with a learning curve: method, run_id, step, rollouts, success."""
     return pd.DataFrame([{"method": r["method"], "run_id": r["run_id"], **c}
@@ -305,6 +333,11 @@ def sweep_outputs(records: list[dict], methods) -> tuple[dict[str, str], list[tu
              "paired.csv": paired.to_csv(index=False), "paired_rollouts.csv": by_state.to_csv(index=False),
              "results.md": results_markdown(table, paired) + "\n## Paired over (split seed, initial state)\n\n"
              + to_markdown(by_state)}
+    forks = fork_accuracy_frame(records)
+    if not forks.empty:  # the detector each CoP-derived run mined with, against the generator's forks
+        texts["fork_accuracy.csv"] = forks.to_csv(index=False)
+        texts["results.md"] += ("\n## Fork accuracy of each run's detector (its train failures, mined vs true fork; "
+                                "mean over runs)\n\n" + fork_accuracy_markdown(forks))
     figures = [("fig1_success_per_method.png", plot_success_per_method, runs)]
     if runs.train_pairs.nunique() > 1:
         figures.append(("fig2_success_vs_train_pairs.png", plot_success_vs_pairs, table))
