@@ -34,7 +34,7 @@ class RobosuiteCanEnvConfig(EnvConfig):
     render_camera: str | None = None
     # Rendered frame size (square) when render_camera is set.
     render_size: int = 128
-    # Runtime fork monitor (lerobot_fork.monitor): a library folder (`lerobot-fork monitor build`); None: off.
+    # Runtime fork monitor (lerobot_fork.monitor): a library folder (`lerobot-fork monitor-build`); None: off.
     # `lerobot-fork eval --monitor.library=DIR` sets it.
     monitor_library: str | None = None
     # False-alarm rate of the monitor's threshold (None: the library's).
@@ -79,9 +79,9 @@ class RobosuiteCanEnvConfig(EnvConfig):
         env = RobosuiteCanEnv(**self.gym_kwargs)
         if self.monitor_library is None:
             return env
+        from lerobot_fork.core.monitor import with_alpha
         from lerobot_fork.monitor.gym_wrapper import MonitoredEnv
         from lerobot_fork.monitor.library_io import load_library, observation_keys
-        from lerobot_fork.core.monitor import with_alpha
 
         library = load_library(self.monitor_library)
         if self.monitor_alpha is not None:
