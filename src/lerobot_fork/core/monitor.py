@@ -182,18 +182,24 @@ class Monitor:
     def step(self, obs, action) -> tuple[float, bool]:
         if self.refs.size == 0:
             raise ForkError("Monitor.step before Monitor.reset")
-        lib = self.library
-        x, a = lib.scale(np.asarray(obs)[None], np.asarray(action)[None])
-        e, s, al = np.zeros(1), np.zeros(1), np.zeros((1, len(self.refs)), np.int64)
-        self.score = _run(lib.obs, lib.act, lib.lengths, self.refs, self.offs, self.acc, x, a, self.t, self.score,
-                          lib.calibration.unit, lib.dir_cols, lib.disc_cols, lib.span, lib.config.detector.action_eps,
-                          lib.config.detector.tolerance, lib.config.detector.discrete_tolerance, e, s, al)
+        e, _, al = self._advance(np.asarray(obs)[None], np.asarray(action)[None])
         self.e, self.aligned = float(e[0]), al[0]
-        self.t += 1
-        alarm = self.score > lib.threshold
+        alarm = self.score > self.library.threshold
         if alarm and self.alarmed_at is None:
             self.alarmed_at = self.t - 1
         return self.score, bool(alarm)
+
+    def _advance(self, obs, act):
+        """Steps self.t .. self.t + len(obs) - 1 (raw obs [n, D], act [n, A]) -> (e [n], S [n], aligned [n, K])."""
+        lib, det = self.library, self.library.config.detector
+        x, a = lib.scale(obs, act)
+        n = len(x)
+        e, s, al = np.zeros(n), np.zeros(n), np.zeros((n, len(self.refs)), np.int64)
+        self.score = _run(lib.obs, lib.act, lib.lengths, self.refs, self.offs, self.acc, x, a, self.t, self.score,
+                          lib.calibration.unit, lib.dir_cols, lib.disc_cols, lib.span, det.action_eps, det.tolerance,
+                          det.discrete_tolerance, e, s, al)
+        self.t += n
+        return e, s, al
 
 
 def episode_scores(library: Library, obs, act) -> dict:
@@ -201,14 +207,8 @@ def episode_scores(library: Library, obs, act) -> dict:
     alarm (first step with score > threshold, or None): what `Monitor` gives step by step."""
     monitor = Monitor(library)
     monitor.reset(np.asarray(obs)[0])
-    lib = library
-    x, a = lib.scale(obs, act)
-    n = len(x)
-    e, s, al = np.zeros(n), np.zeros(n), np.zeros((n, len(monitor.refs)), np.int64)
-    _run(lib.obs, lib.act, lib.lengths, monitor.refs, monitor.offs, monitor.acc, x, a, 0, 0.0, lib.calibration.unit,
-         lib.dir_cols, lib.disc_cols, lib.span, lib.config.detector.action_eps, lib.config.detector.tolerance,
-         lib.config.detector.discrete_tolerance, e, s, al)
-    over = np.flatnonzero(s > lib.threshold)
+    e, s, al = monitor._advance(np.asarray(obs), np.asarray(act))
+    over = np.flatnonzero(s > library.threshold)
     return {"e": e, "score": s, "aligned": al, "refs": monitor.refs, "alarm": int(over[0]) if over.size else None}
 
 
