@@ -2,7 +2,7 @@ import json
 import subprocess
 import sys
 
-from lerobot_fork.provenance import code_revision, source_sha256
+from lerobot_fork.provenance import code_revision, environment, source_sha256
 
 
 def test_code_revision_names_the_checkout_and_the_source():
@@ -30,6 +30,7 @@ def test_evaluate_forks_writes_a_record_of_what_made_its_tables(tmp_path):
     assert set(record["presets"]) == {"auto", "paper"} and record["presets"]["auto"]["config"]["detector"] == "auto"
     assert len(record["dataset"]["source_sha256"]) == 64
     assert record["calibrations"]["auto"]["null_pairs"] == 12 and "paper" not in record["calibrations"]
+    assert record["environment"] == json.loads(json.dumps(environment()))
 
 
 def test_generated_files_carry_the_code_revision(tmp_path):
@@ -41,3 +42,20 @@ def test_generated_files_carry_the_code_revision(tmp_path):
         write_header(f, env_args={"env_name": "PickPlaceCan"}, total=0, generator={"seed": 0})
     with h5py.File(tmp_path / "x.hdf5", "r") as f:
         assert json.loads(f["data"].attrs[REVISION_ATTR]) == code_revision()
+
+
+def test_environment_names_the_packages_that_decide_the_numbers(tmp_path):
+    import h5py
+    import mujoco
+    import numpy
+
+    from lerobot_fork.provenance import ENVIRONMENT_PACKAGES, environment
+    from lerobot_fork.sim.robomimic_file import ENVIRONMENT_ATTR, write_header
+
+    env = environment()
+    assert set(env["packages"]) == set(ENVIRONMENT_PACKAGES) and env["python"] and env["machine"]
+    assert env["packages"]["mujoco"] == mujoco.__version__ and env["packages"]["numpy"] == numpy.__version__
+    with h5py.File(tmp_path / "x.hdf5", "w") as f:
+        write_header(f, env_args={"env_name": "PickPlaceCan"}, total=0, generator={"seed": 0})
+    with h5py.File(tmp_path / "x.hdf5", "r") as f:
+        assert json.loads(f["data"].attrs[ENVIRONMENT_ATTR]) == env

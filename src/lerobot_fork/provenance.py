@@ -45,3 +45,37 @@ def code_revision() -> dict:
         status = _git("status", "--porcelain", "--untracked-files=normal", "--", *code)
         dirty = bool(status) if status is not None else None
     return {"git_commit": commit, "dirty": dirty, "package_version": __version__, "source_sha256": source_sha256()}
+
+
+ENVIRONMENT_PACKAGES = ("numpy", "scipy", "numba", "torch", "mujoco", "robosuite", "lerobot", "h5py")
+
+
+@functools.lru_cache(maxsize=1)
+def environment() -> dict:
+    """{"python", "machine", "cpu", "packages": {name: version or None}}: what else decides a number here.
+    MuJoCo's physics differs between releases and CPUs in the last digits (3.3.6 vs 3.3.7: 1e-12 in a generated
+    file's actions), and contact-rich attempts amplify that, so a regenerated file is byte-identical only on
+    the same machine and packages; records name both."""
+    import importlib.metadata
+    import platform
+
+    packages = {}
+    for name in ENVIRONMENT_PACKAGES:
+        try:
+            packages[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            packages[name] = None
+    return {"python": platform.python_version(), "machine": platform.machine(), "cpu": _cpu_model(),
+            "packages": packages}
+
+
+def _cpu_model() -> str | None:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    import platform
+
+    return platform.processor() or None

@@ -33,6 +33,7 @@ def test_smoke_sweep_then_resume_after_a_kill(can_sample, tmp_path, monkeypatch)
     first = json.loads((out / "runs" / "n3_s0_BC-success" / "result.json").read_text())
     assert first["config"]["steps"] == 4 and first["lerobot_fork_version"] and first["curated"]["dataset_sha256"]
     assert len(first["train_pair_ids"]) == 3 and len(first["learning_curve"]) == 2
+    assert first["environment"]["packages"]["mujoco"] and first["environment"]["packages"]["torch"]
     for name in ("results.md", "paired.csv", "fig1_success_per_method.png", "learning_curve.png"):
         assert (out / name).stat().st_size > 0
 

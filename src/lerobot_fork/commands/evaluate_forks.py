@@ -53,10 +53,10 @@ def write_record(path: Path, args, calibrations: dict) -> None:
 
     from lerobot_fork.core.config import get_preset
     from lerobot_fork.datasets.sidecar import read_sidecar
-    from lerobot_fork.provenance import code_revision
+    from lerobot_fork.provenance import code_revision, environment
 
     source = read_sidecar(args.root)["source"]
-    record = {"command": ["lerobot-fork", *sys.argv[1:]], "code_revision": code_revision(),
+    record = {"command": ["lerobot-fork", *sys.argv[1:]], "code_revision": code_revision(), "environment": environment(),
               "dataset": {"repo_id": args.repo_id, "source_file": source.get("file"),
                           "source_sha256": source.get("sha256"), "adapter": source.get("adapter"),
                           "generator": _generator_settings(source.get("file"))},

@@ -24,7 +24,7 @@ import pandas as pd
 
 from lerobot_fork import __version__
 from lerobot_fork.errors import ForkError
-from lerobot_fork.provenance import code_revision
+from lerobot_fork.provenance import code_revision, environment
 
 METHOD_RULES = {  # paper name -> curation rule
     "BC-all": "bc_all",
@@ -196,7 +196,7 @@ def run_one(cfg: SweepConfig, n_train: int, seed: int, method: str) -> dict:
                     "fork_error": cur.summary.get("fork_error")},  # mined vs the generator's forks, train pairs
         "source_dataset_sha256": json.loads((root / "meta" / "lerobot_fork.json").read_text())["source"]["sha256"],
         "config": asdict(cfg), "lerobot_fork_version": __version__, "code_revision": code_revision(),
-        "seconds": {"train": train_s, "eval": eval_s, "total": time.perf_counter() - t0},
+        "environment": environment(), "seconds": {"train": train_s, "eval": eval_s, "total": time.perf_counter() - t0},
     }
     tmp = result_path.with_suffix(".partial")
     tmp.write_text(json.dumps(result, indent=1))

@@ -22,7 +22,7 @@ import re
 import h5py
 import numpy as np
 
-from lerobot_fork.provenance import code_revision
+from lerobot_fork.provenance import code_revision, environment
 
 PAIR_ID_ATTR = "lerobot_fork_pair_id"
 ROLE_ATTR = "lerobot_fork_role"
@@ -33,6 +33,7 @@ GENERATOR_ATTR = "lerobot_fork_generator"
 TIMING_ATTR = "lerobot_fork_generator_timing"  # wall-clock figures of files made before session 5; newer files keep
 # them out (the generate command prints them), so that a seed and a code revision give the same file, byte for byte
 REVISION_ATTR = "lerobot_fork_code_revision"  # provenance.code_revision() of the code that wrote the file
+ENVIRONMENT_ATTR = "lerobot_fork_environment"  # provenance.environment(): packages and CPU that wrote it
 
 
 def demo_name(index: int) -> str:
@@ -105,6 +106,7 @@ def write_header(f: h5py.File, *, env_args: dict, total: int, generator: dict) -
     data.attrs["total"] = int(total)
     data.attrs[GENERATOR_ATTR] = json.dumps(generator, sort_keys=True)
     data.attrs[REVISION_ATTR] = json.dumps(code_revision(), sort_keys=True)
+    data.attrs[ENVIRONMENT_ATTR] = json.dumps(environment(), sort_keys=True)
 
 
 def write_masks(f: h5py.File, masks: dict[str, list[str]]) -> None:
