@@ -74,8 +74,13 @@ def default_processors(policy):
     return make_pre_post_processors(policy.config)
 
 
-def rollout_episode(policy, preprocessor, postprocessor, env, seed: int, init_state=None) -> EpisodeResult:
-    """Run one episode of `policy` in a `RobosuiteCanEnv` until success or the horizon."""
+def rollout_episode(policy, preprocessor, postprocessor, env, seed: int, init_state=None,
+                    trace: dict | None = None) -> EpisodeResult:
+    """Run one episode of `policy` in a `RobosuiteCanEnv` until success or the horizon.
+
+    trace: a dict to fill with the episode, step by step: "obs" {env key: [T + 1, ...]} (what the policy saw
+    before each step, then the last observation), "action" [T, A] (what it executed) and, for a policy that
+    reports it (bc_rnn_gmm's `last_action_log_prob`), "log_prob" [T] of each action under the policy."""
     from lerobot.envs.utils import preprocess_observation
 
     torch.manual_seed(seed)
@@ -83,14 +88,26 @@ def rollout_episode(policy, preprocessor, postprocessor, env, seed: int, init_st
     options = None if init_state is None else {"init_state": init_state}
     obs, info = env.reset(seed=seed, options=options)
     success, total, steps, done = False, 0.0, 0, False
+    seen, actions, log_probs = [obs], [], []
     while not done:
         batch = preprocessor(preprocess_observation(obs))
         with torch.inference_mode():
             action = postprocessor(policy.select_action(batch))
-        obs, reward, terminated, truncated, info = env.step(action[0].cpu().numpy())
+        action = action[0].cpu().numpy()
+        if trace is not None:
+            actions.append(action)
+            lp = getattr(policy, "last_action_log_prob", None)
+            log_probs.append(np.nan if lp is None else float(lp[0]))
+        obs, reward, terminated, truncated, info = env.step(action)
         steps, total = steps + 1, total + reward
         success = success or bool(info["is_success"])
         done = terminated or truncated
+        if trace is not None:
+            seen.append(obs)
+    if trace is not None:
+        trace["obs"] = {k: np.stack([np.asarray(o[k]) for o in seen]) for k in seen[0]}
+        trace["action"] = np.stack(actions)
+        trace["log_prob"] = np.asarray(log_probs, np.float64)
     digest = hashlib.sha1(np.ascontiguousarray(env.sim_state()).tobytes()).hexdigest()
     return EpisodeResult(seed=int(seed), success=success, steps=steps, sum_reward=total, final_digest=digest)
 
@@ -121,10 +138,12 @@ def _init_worker(policy_spec, env_kwargs: dict) -> None:
     _WORKER.update(policy=policy, pre=pre, post=post, env=RobosuiteCanEnv(**env_kwargs))
 
 
-def _run_in_worker(task: tuple[int, object]) -> EpisodeResult:
-    seed, init_state = task
+def _run_in_worker(task: tuple[int, object, bool]):
+    seed, init_state, record = task
     w = _WORKER
-    return rollout_episode(w["policy"], w["pre"], w["post"], w["env"], seed, init_state)
+    trace = {} if record else None
+    result = rollout_episode(w["policy"], w["pre"], w["post"], w["env"], seed, init_state, trace)
+    return (result, trace) if record else result
 
 
 def _ping(_: object = None) -> int:
@@ -140,13 +159,13 @@ def _resolve_policy(policy):
     return policy
 
 
-def _tasks(seeds: Sequence[int], init_states) -> list[tuple[int, object]]:
+def _tasks(seeds: Sequence[int], init_states, record: bool = False) -> list[tuple[int, object, bool]]:
     seeds = [int(s) for s in seeds]
     if init_states is None:
-        return [(s, None) for s in seeds]
+        return [(s, None, record) for s in seeds]
     if len(init_states) != len(seeds):
         raise ForkError(f"{len(init_states)} init_states for {len(seeds)} seeds", key="init_states")
-    return list(zip(seeds, init_states, strict=True))
+    return [(s, x, record) for s, x in zip(seeds, init_states, strict=True)]
 
 
 class RolloutPool:
@@ -181,10 +200,11 @@ class RolloutPool:
             pids |= set(self._pool.map(_ping, range(self.n_workers)))
 
     def run(
-        self, seeds: Sequence[int], init_states: Sequence[np.ndarray] | None = None
-    ) -> list[EpisodeResult]:
-        """One episode per seed (optionally reset to init_states[i]); results in seed order."""
-        return list(self._pool.map(_run_in_worker, _tasks(seeds, init_states), chunksize=1))
+        self, seeds: Sequence[int], init_states: Sequence[np.ndarray] | None = None, record: bool = False
+    ) -> list:
+        """One episode per seed (optionally reset to init_states[i]); results in seed order (with record:
+        (result, trace) pairs, the trace as `rollout_episode` fills it)."""
+        return list(self._pool.map(_run_in_worker, _tasks(seeds, init_states, record), chunksize=1))
 
     def close(self) -> None:
         self._pool.shutdown()
@@ -202,21 +222,22 @@ def run_rollouts(
     env_cfg=None,
     n_workers: int = 1,
     init_states: Sequence[np.ndarray] | None = None,
-) -> list[EpisodeResult]:
+    record: bool = False,
+) -> list:
     """Roll `policy` out once per seed and return the results in seed order.
 
     policy, env_cfg: as for `RolloutPool`. n_workers: 1 runs in this process (one torch thread); more
     starts a `RolloutPool`. init_states: optional stored simulator states, one per seed, to reset to
-    instead of the seeded placement sampler.
+    instead of the seeded placement sampler. record: (result, trace) pairs instead (see `rollout_episode`).
     """
     from lerobot_fork.envs.configs import RobosuiteCanEnvConfig
 
-    tasks = _tasks(seeds, init_states)
+    tasks = _tasks(seeds, init_states, record)
     if n_workers < 1:
         raise ForkError(f"n_workers must be >= 1, got {n_workers}", key="n_workers")
     if n_workers > 1:
         with RolloutPool(policy, env_cfg, n_workers) as pool:
-            return pool.run(seeds, init_states)
+            return pool.run(seeds, init_states, record)
     env_kwargs = (env_cfg or RobosuiteCanEnvConfig()).gym_kwargs
     with _torch_threads(1):
         _init_worker(_resolve_policy(policy), env_kwargs)

@@ -279,3 +279,37 @@ def test_rollouts_agree_serially_and_over_two_workers():
     assert serial == parallel
     assert serial[0] == serial[2] and serial[0].final_digest != serial[1].final_digest
     assert [r.steps for r in serial] == [15, 15, 15] and success_rate(serial) == 0.0
+
+
+def test_recorded_rollouts_are_the_same_episodes_with_what_the_policy_saw_did_and_scored():
+    from lerobot.configs import FeatureType, PolicyFeature
+
+    from lerobot_fork.policies.bc_rnn_gmm import BCRNNGMMConfig, BCRNNGMMPolicy
+    from lerobot_fork.rollout import run_rollouts
+
+    torch.manual_seed(0)
+    policy = BCRNNGMMPolicy(
+        BCRNNGMMConfig(
+            device="cpu", rnn_hidden_dim=8, num_modes=3,
+            input_features={
+                OBS_STATE: PolicyFeature(FeatureType.STATE, (9,)),
+                OBS_ENV_STATE: PolicyFeature(FeatureType.ENV, (14,)),
+            },
+            output_features={ACTION: PolicyFeature(FeatureType.ACTION, (7,))},
+        )
+    )
+    env_cfg = RobosuiteCanEnvConfig(episode_length=12)
+    plain = run_rollouts(policy, [3], env_cfg)
+    [(result, trace)] = run_rollouts(policy, [3], env_cfg, record=True)
+    assert result == plain[0]  # recording changes nothing
+    assert trace["action"].shape == (12, 7) and trace["log_prob"].shape == (12,)
+    assert np.isfinite(trace["log_prob"]).all()
+    assert trace["obs"]["agent_pos"].shape == (13, 9) and trace["obs"]["environment_state"].shape == (13, 14)
+    # replaying the recorded actions from the same reset gives the recorded observations
+    env = RobosuiteCanEnv(**env_cfg.gym_kwargs)
+    obs, _ = env.reset(seed=3)
+    np.testing.assert_array_equal(obs["agent_pos"], trace["obs"]["agent_pos"][0])
+    for t, a in enumerate(trace["action"]):
+        obs, *_ = env.step(a)
+        np.testing.assert_allclose(obs["environment_state"], trace["obs"]["environment_state"][t + 1], atol=1e-9)
+    env.close()

@@ -245,3 +245,31 @@ def test_dataloader_windows_are_seq_length_with_padding_masks(make_config, make_
     batch = {k: v[None] for k, v in item.items() if torch.is_tensor(v)}
     policy = BCRNNGMMPolicy(cfg)
     assert policy.forward(batch)[1]["valid_frames"] == 5
+
+
+def test_select_action_keeps_its_draws_and_reports_their_log_likelihood_under_the_learned_stds(make_config):
+    torch.manual_seed(4)
+    policy = BCRNNGMMPolicy(make_config(num_modes=3, rnn_horizon=10))
+    obs = random_batch(b=2, t=5, seed=5)
+    steps = [{k: obs[k][:, t] for k in (OBS_STATE, OBS_ENV_STATE)} for t in range(5)]
+    torch.manual_seed(9)
+    actions, log_probs = [], []
+    for s in steps:
+        actions.append(policy.select_action(s))
+        log_probs.append(policy.last_action_log_prob)
+    actions, log_probs = torch.stack(actions, 1), torch.stack(log_probs, 1)  # [2, 5, 7], [2, 5]
+
+    # the draws are the low-noise head's (the sampling path before log-likelihoods were recorded)
+    torch.manual_seed(9)
+    state, expected = None, []
+    with torch.no_grad():
+        for t in range(5):
+            low, state = policy.model(policy._inputs(obs)[:, t:t + 1], state, low_noise=True)
+            expected.append(gmm_sample(GMMParams(*(p[:, 0] for p in low))))
+    assert torch.equal(actions, torch.stack(expected, 1))
+    # and log p(action) is under the learned stds, as the training loss scores an action
+    learned, _ = policy.model(policy._inputs(obs))
+    assert torch.allclose(log_probs, gmm_log_prob(learned, actions), atol=1e-5)
+    assert torch.isfinite(log_probs).all() and log_probs.shape == (2, 5)
+    policy.reset()
+    assert policy.last_action_log_prob is None

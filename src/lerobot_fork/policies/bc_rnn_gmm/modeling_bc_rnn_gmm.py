@@ -132,6 +132,7 @@ class BCRNNGMMPolicy(PreTrainedPolicy):
         """Call at every env reset: clears the recurrent state and the step counter."""
         self._rnn_state = None
         self._rnn_step = 0
+        self.last_action_log_prob = None
 
     def _inputs(self, batch: dict[str, Tensor]) -> Tensor:
         """Concatenate the low-dim inputs along the feature axis: [B, (T,) D]."""
@@ -178,6 +179,12 @@ class BCRNNGMMPolicy(PreTrainedPolicy):
         if self._rnn_step % self.config.rnn_horizon == 0:
             self._rnn_state = None  # zeros, as robomimic's get_rnn_init_state
         x = self._inputs(batch)[:, None]  # [B, 1, D]
-        params, self._rnn_state = self.model(x, self._rnn_state, low_noise=self.config.low_noise_eval)
+        params, self._rnn_state = self.model(x, self._rnn_state)  # the learned stds
         self._rnn_step += 1
-        return gmm_sample(GMMParams(*(p[:, 0] for p in params)))
+        learned = GMMParams(*(p[:, 0] for p in params))
+        drawn = learned._replace(stds=torch.full_like(learned.stds, LOW_NOISE_STD)) if self.config.low_noise_eval \
+            else learned  # what GMMHead(low_noise=True) gives: the same means and logits
+        action = gmm_sample(drawn)
+        # log p(action) under the learned mixture: the policy's own failure score (FAIL-Detect's logpZO analogue)
+        self.last_action_log_prob = gmm_log_prob(learned, action)  # [B]
+        return action

@@ -1,0 +1,292 @@
+"""Issue 15's evaluation protocol: the runtime fork monitor against the policy's own likelihood, an RND score and
+episode length, on recorded closed-loop rollouts of the closed-loop sweep's policies.
+
+1. Rollouts (`record_rollouts`): every policy (a sweep run's final checkpoint) from the same seeded initial
+   states: `calibration_seeds` and `test_seeds`; each episode keeps what the policy saw before each step, what
+   it did and the log-likelihood of that action under its GMM (bc_rnn_gmm's `last_action_log_prob`).
+2. Detectors, each a per-step score trace (`score_traces`), every one causal (step t uses steps <= t only):
+   - fork-monitor: `core.monitor`'s CUSUM over the library built from the split's curated dataset
+     (`library_method`'s truncation table: train successes and mined failure prefixes; it calibrates its own
+     threshold on the held-out successful demonstrations: calibration "demos");
+   - policy-nll: the running mean over `window` steps of -log p(action) under the policy's GMM (the analogue of
+     FAIL-Detect's logpZO);
+   - rnd: the running mean of an RND error on the observation, fit on the library's successful frames;
+   - length: the elapsed steps (a score that only measures length).
+3. Thresholds: split conformal at `alpha` on the successful calibration rollouts of all policies of the split
+   (calibration "rollouts", the same rule for every detector); metrics on the test rollouts
+   (`evaluation.failure_prediction.detector_metrics`).
+Records (`write_records`): episodes.json (one row per episode), traces.npz (float32 traces), record.json
+(config, thresholds, library provenance, code revision, environment). `report.py` builds the tables and plots
+from them alone.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from lerobot_fork.errors import ForkError
+from lerobot_fork.evaluation.failure_prediction import (
+    calibrated_threshold,
+    detector_metrics,
+    elapsed_steps,
+    roc_curve,
+    running_mean,
+)
+from lerobot_fork.monitor.rnd import RNDConfig
+from lerobot_fork.provenance import code_revision, environment
+
+DETECTORS = ("fork-monitor", "policy-nll", "rnd", "length")
+CAN_Z = 9  # robomimic "object" in robosuite 1.5 order: to_eef (7), can pos (3), can quat (4)
+
+
+@dataclass(frozen=True)
+class MonitorEvalConfig:
+    sweep: str  # a closed-loop sweep folder (recipes/lowdim_can/sweep.py) with its runs' checkpoints
+    repo_id: str  # the sweep's source dataset
+    root: str
+    out: str
+    train_pairs: int = 50
+    split_seeds: tuple = (0,)
+    methods: tuple = ("BC-all", "CoP+16", "CoP-prefix", "BC-success")  # the policies rolled out
+    library_method: str = "CoP-prefix"  # whose truncation table builds the library (its mined forks)
+    test_seeds: tuple = (200_000, 50)  # (first, count): the same initial states for every policy
+    calibration_seeds: tuple = (300_000, 25)
+    alpha: float = 0.05
+    window: int = 10  # running-mean steps of the per-step baselines (0.5 s at 20 Hz; fixed before any rollout)
+    horizon: int = 400
+    workers: int = 2
+    rnd: RNDConfig = field(default_factory=RNDConfig)
+
+    def seeds(self, which: str) -> list[int]:
+        first, count = self.calibration_seeds if which == "calibration" else self.test_seeds
+        return list(range(first, first + count))
+
+
+def run_dir(cfg: MonitorEvalConfig, seed: int, method: str) -> Path:
+    from lerobot_fork.experiments.lowdim_sweep import run_id
+
+    return Path(cfg.sweep) / "runs" / run_id(cfg.train_pairs, seed, method)
+
+
+def policy_path(cfg: MonitorEvalConfig, seed: int, method: str) -> Path:
+    ck = run_dir(cfg, seed, method) / "train" / "checkpoints"
+    steps = sorted(int(d.name) for d in ck.iterdir() if d.name.isdigit()) if ck.is_dir() else []
+    if not steps:
+        raise ForkError("no checkpoint (the sweep run has not finished or was cleaned)", file=ck)
+    return ck / f"{steps[-1]:06d}" / "pretrained_model"
+
+
+def record_rollouts(cfg: MonitorEvalConfig, seed: int, method: str, log=print) -> Path:
+    """Roll the policy out on the calibration and test seeds -> out/rollouts/<run>.npz (resumable per policy)."""
+    from lerobot_fork.envs.configs import RobosuiteCanEnvConfig
+    from lerobot_fork.rollout import run_rollouts
+
+    name = run_dir(cfg, seed, method).name
+    path = Path(cfg.out) / "rollouts" / f"{name}.npz"
+    if path.is_file():
+        return path
+    seeds = cfg.seeds("calibration") + cfg.seeds("test")
+    env_cfg = RobosuiteCanEnvConfig(env_args_path=str(cfg.root), episode_length=cfg.horizon)
+    t = time.perf_counter()
+    out = run_rollouts(policy_path(cfg, seed, method), seeds, env_cfg=env_cfg, n_workers=cfg.workers, record=True)
+    arrays = {}
+    for result, trace in out:
+        key = str(result.seed)
+        for k, v in trace["obs"].items():
+            arrays[f"{key}/obs/{k}"] = v
+        arrays[f"{key}/action"], arrays[f"{key}/log_prob"] = trace["action"], trace["log_prob"]
+        arrays[f"{key}/success"] = np.array(result.success)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.npz")
+    np.savez_compressed(tmp, **arrays)
+    os.replace(tmp, path)
+    log(f"{name}: {len(seeds)} rollouts, success {np.mean([r.success for r, _ in out]):.2f}, "
+        f"{time.perf_counter() - t:.0f} s")
+    return path
+
+
+def _episodes(path: Path) -> dict[int, dict]:
+    data = np.load(path)
+    eps: dict[int, dict] = {}
+    for key in data.files:
+        seed, rest = key.split("/", 1)
+        ep = eps.setdefault(int(seed), {"obs": {}})
+        if rest.startswith("obs/"):
+            ep["obs"][rest[4:]] = data[key]
+        else:
+            ep[rest] = data[key]
+    return eps
+
+
+def build_split_library(cfg: MonitorEvalConfig, seed: int):
+    """(library, its folder, RND scorer) for one split seed, from the library method's truncation table."""
+    from lerobot_fork.core.monitor import MonitorConfig
+    from lerobot_fork.monitor.library_io import (
+        dataset_episodes,
+        library_from_dataset,
+        load_library,
+        save_library,
+    )
+    from lerobot_fork.monitor.rnd import RNDScorer
+
+    table = run_dir(cfg, seed, cfg.library_method) / "data" / "meta" / "lerobot_fork_truncation.parquet"
+    lib_dir = Path(cfg.out) / "libraries" / f"s{seed}"
+    if not lib_dir.is_dir():
+        library, provenance = library_from_dataset(cfg.repo_id, cfg.root, table, MonitorConfig(alpha=cfg.alpha))
+        save_library(library, lib_dir, provenance)
+    data = dataset_episodes(cfg.repo_id, cfg.root, table)
+    successes = [o for (o, _), ok in zip(data["references"], data["is_success"], strict=True) if ok]
+    return load_library(lib_dir), lib_dir, RNDScorer.fit(successes, cfg.rnd)
+
+
+def score_traces(library, obs_keys, rnd, episode: dict, window: int) -> dict[str, np.ndarray]:
+    """Each detector's per-step trace for one recorded episode (observations before each action)."""
+    from lerobot_fork.core.monitor import episode_scores
+
+    x = np.concatenate([np.asarray(episode["obs"][k], np.float64).reshape(len(episode["obs"][k]), -1)
+                        for k in obs_keys], axis=1)[:-1]  # [T, D]: what the policy saw before each step
+    a = np.asarray(episode["action"], np.float64)
+    return {"fork-monitor": episode_scores(library, x, a)["score"],
+            "policy-nll": running_mean(-np.asarray(episode["log_prob"], np.float64), window),
+            "rnd": running_mean(rnd.score(x), window),
+            "length": elapsed_steps(len(a))}
+
+
+def failure_event(episode: dict, env_key: str = "environment_state") -> int | None:
+    """First step whose observation has the can below the bins (it left the workspace), or None."""
+    from lerobot_fork.sim.expert import CAN_GONE_Z
+
+    z = np.asarray(episode["obs"][env_key])[1:, CAN_Z]  # after each step
+    below = np.flatnonzero(z < CAN_GONE_Z)
+    return int(below[0]) if below.size else None
+
+
+FAILURE_KINDS = ("never lifted", "left the workspace", "dropped", "held at the horizon")
+LIFT = 0.04  # m above its initial height: the can is off the table (the generator's own lift test)
+
+
+def failure_kind(episode: dict, env_key: str = "environment_state") -> str | None:
+    """What a failed rollout did with the can, from its heights (None for a success): never lifted; left the
+    workspace (below the bins); dropped (lifted, back down by the end); held at the horizon (still up)."""
+    from lerobot_fork.sim.expert import CAN_GONE_Z
+
+    if bool(episode["success"]):
+        return None
+    z = np.asarray(episode["obs"][env_key])[:, CAN_Z]
+    if (z < CAN_GONE_Z).any():
+        return FAILURE_KINDS[1]
+    if z.max() < z[0] + LIFT:
+        return FAILURE_KINDS[0]
+    return FAILURE_KINDS[3] if z[-1] >= z[0] + LIFT else FAILURE_KINDS[2]
+
+
+def run_eval(cfg: MonitorEvalConfig, log=print) -> Path:
+    from lerobot_fork.envs.configs import RobosuiteCanEnvConfig
+    from lerobot_fork.monitor.library_io import observation_keys
+
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    saved = out / "config.json"
+    config = json.loads(json.dumps(asdict(cfg)))
+    if saved.is_file() and json.loads(saved.read_text()) != config:
+        raise ForkError("this folder was started with another config; use a new --out", file=saved)
+    saved.write_text(json.dumps(config, indent=1))
+    rows, traces, libraries = [], {}, {}
+    features_map = RobosuiteCanEnvConfig().features_map
+    for seed in cfg.split_seeds:
+        paths = {m: record_rollouts(cfg, seed, m, log) for m in cfg.methods}
+        library, lib_dir, rnd = build_split_library(cfg, seed)
+        keys = observation_keys(lib_dir, features_map)
+        libraries[seed] = {"folder": str(lib_dir.relative_to(out)), "threshold": library.threshold,
+                           "threshold_info": {k: v for k, v in library.threshold_info.items()
+                                              if k != "calibration_maxima"},
+                           "references": len(library.lengths), "obs_keys": keys}
+        for m, path in paths.items():
+            for ep_seed, ep in sorted(_episodes(path).items()):
+                which = "calibration" if ep_seed in cfg.seeds("calibration") else "test"
+                eid = f"{run_dir(cfg, seed, m).name}/{ep_seed}"
+                for det, tr in score_traces(library, keys, rnd, ep, cfg.window).items():
+                    traces[f"{eid}/{det}"] = tr.astype(np.float32)
+                rows.append({"episode": eid, "method": m, "split_seed": seed, "seed": ep_seed, "set": which,
+                             "success": bool(ep["success"]), "steps": len(ep["action"]),
+                             "event_step": failure_event(ep), "failure_kind": failure_kind(ep)})
+                traces[f"{eid}/can_z"] = np.asarray(ep["obs"]["environment_state"])[:, CAN_Z].astype(np.float32)
+    write_records(cfg, out, rows, traces, libraries)
+    return out
+
+
+def write_records(cfg, out: Path, rows, traces, libraries) -> None:
+    tmp = out / f".traces.{os.getpid()}.npz"
+    np.savez_compressed(tmp, **traces)
+    os.replace(tmp, out / "traces.npz")
+    (out / "episodes.json").write_text(json.dumps(rows, indent=0))
+    record = {"config": asdict(cfg), "libraries": {str(k): v for k, v in libraries.items()},
+              "code_revision": code_revision(), "environment": environment()}
+    (out / "record.json").write_text(json.dumps(record, indent=1))
+
+
+def load_records(folder) -> tuple[pd.DataFrame, dict, dict]:
+    folder = Path(folder)
+    for name in ("episodes.json", "traces.npz", "record.json"):
+        if not (folder / name).is_file():
+            raise ForkError("missing record (run recipes/monitor_eval/run.py first)", file=folder / name)
+    episodes = pd.DataFrame(json.loads((folder / "episodes.json").read_text()))
+    data = np.load(folder / "traces.npz")
+    traces = {k: data[k].astype(np.float64) for k in data.files}
+    return episodes, traces, json.loads((folder / "record.json").read_text())
+
+
+def thresholds(episodes: pd.DataFrame, traces: dict, record: dict) -> pd.DataFrame:
+    """One row per (split seed, detector, calibration): the alarm threshold, or inf with the reason when the
+    calibration set is too small for alpha."""
+    alpha = record["config"]["alpha"]
+    rows = []
+    for seed, eps in episodes.groupby("split_seed"):
+        cal = eps[(eps.set == "calibration") & eps.success]
+        for det in DETECTORS:
+            try:
+                thr, why = calibrated_threshold([traces[f"{e}/{det}"] for e in cal.episode], alpha), ""
+            except ForkError as e:
+                thr, why = float("inf"), str(e)
+            rows.append({"split_seed": seed, "detector": det, "calibration": "rollouts", "threshold": thr,
+                         "calibration_successes": len(cal), "note": why})
+            if det == "fork-monitor":
+                info = record["libraries"][str(seed)]
+                rows.append({"split_seed": seed, "detector": det, "calibration": "demos",
+                             "threshold": info["threshold"],
+                             "calibration_successes": info["threshold_info"].get("calibration_attempts"),
+                             "note": ""})
+    return pd.DataFrame(rows)
+
+
+def metrics_frame(episodes: pd.DataFrame, traces: dict, record: dict) -> pd.DataFrame:
+    """Metrics on the test rollouts per (split seed or "all", detector, calibration); "all" pools the splits,
+    each episode alarmed at its own split's threshold."""
+    thr = thresholds(episodes, traces, record)
+    test = episodes[episodes.set == "test"]
+    rows = []
+    for (det, calib), tt in thr.groupby(["detector", "calibration"], sort=False):
+        by_seed = dict(zip(tt.split_seed, tt.threshold, strict=True))
+        groups = [(s, test[test.split_seed == s]) for s in sorted(by_seed)]
+        if len(groups) > 1:
+            groups.append(("all", test))
+        for seed, eps in groups:
+            tr = [traces[f"{e}/{det}"] for e in eps.episode]
+            events = [None if pd.isna(v) else int(v) for v in eps.event_step]
+            m = detector_metrics(tr, ~eps.success.to_numpy(), [by_seed[s] for s in eps.split_seed], events)
+            rows.append({"split_seed": seed, "detector": det, "calibration": calib, **m})
+    return pd.DataFrame(rows)
+
+
+def roc_points(episodes: pd.DataFrame, traces: dict, detector: str) -> tuple[np.ndarray, np.ndarray]:
+    test = episodes[episodes.set == "test"]
+    maxima = np.array([traces[f"{e}/{detector}"].max() for e in test.episode])
+    ok = test.success.to_numpy()
+    return roc_curve(maxima[~ok], maxima[ok])

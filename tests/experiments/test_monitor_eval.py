@@ -1,0 +1,124 @@
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from lerobot_fork.data import CAN_PAIRED_SAMPLE
+from lerobot_fork.experiments.monitor_eval import (
+    DETECTORS,
+    MonitorEvalConfig,
+    failure_event,
+    load_records,
+    metrics_frame,
+    run_eval,
+)
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _fake_sweep(root: Path, sweep: Path, methods) -> None:
+    """A sweep folder as recipes/lowdim_can/sweep.py leaves it: each run's final checkpoint (here an untrained
+    bc_rnn_gmm) and the CoP run's curated metadata with its truncation table."""
+    from lerobot.configs import FeatureType, PolicyFeature
+    from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
+
+    from lerobot_fork.curation.curate import CurateConfig, curate
+    from lerobot_fork.policies.bc_rnn_gmm import (
+        BCRNNGMMConfig,
+        BCRNNGMMPolicy,
+        make_bc_rnn_gmm_pre_post_processors,
+    )
+
+    for k, m in enumerate(methods):
+        torch.manual_seed(k)
+        policy = BCRNNGMMPolicy(BCRNNGMMConfig(
+            device="cpu", rnn_hidden_dim=8, num_modes=2,
+            input_features={OBS_STATE: PolicyFeature(FeatureType.STATE, (9,)),
+                            OBS_ENV_STATE: PolicyFeature(FeatureType.ENV, (14,))},
+            output_features={ACTION: PolicyFeature(FeatureType.ACTION, (7,))}))
+        path = sweep / "runs" / f"n3_s0_{m}" / "train" / "checkpoints" / "000004" / "pretrained_model"
+        policy.save_pretrained(path)
+        for proc in make_bc_rnn_gmm_pre_post_processors(policy.config):
+            proc.save_pretrained(path)
+    curate("local/can_sample", root, "local/n3_s0_CoP-prefix", sweep / "runs" / "n3_s0_CoP-prefix" / "data",
+           CurateConfig(rule="cop_prefix", train_pairs=(0, 1, 2), seed=0), report=False, progress=False)
+
+
+@pytest.mark.slow
+def test_the_protocol_records_every_detector_on_the_same_rollouts_and_reports_from_the_records(tmp_path):
+    from lerobot_fork.datasets.robomimic_convert import convert_robomimic
+
+    root = tmp_path / "sample"
+    convert_robomimic(CAN_PAIRED_SAMPLE, "local/can_sample", root)
+    sweep = tmp_path / "sweep"
+    _fake_sweep(root, sweep, ("BC-all", "CoP-prefix"))
+    cfg = MonitorEvalConfig(sweep=str(sweep), repo_id="local/can_sample", root=str(root), out=str(tmp_path / "ev"),
+                            train_pairs=3, methods=("BC-all", "CoP-prefix"), test_seeds=(10, 3),
+                            calibration_seeds=(20, 2), alpha=0.2, horizon=12, workers=1)
+    out = run_eval(cfg, log=lambda *_: None)
+    episodes, traces, record = load_records(out)
+    assert len(episodes) == 2 * 5 and set(episodes.set) == {"calibration", "test"}
+    for e in episodes.episode:
+        lengths = {len(traces[f"{e}/{d}"]) for d in DETECTORS}
+        assert lengths == {12}  # untrained policies never succeed: every episode runs to the horizon
+    np.testing.assert_array_equal(traces[f"{episodes.episode[0]}/length"], np.arange(1, 13))
+    # both policies started from the same initial states
+    a = np.load(out / "rollouts" / "n3_s0_BC-all.npz")
+    b = np.load(out / "rollouts" / "n3_s0_CoP-prefix.npz")
+    np.testing.assert_array_equal(a["10/obs/environment_state"][0], b["10/obs/environment_state"][0])
+    assert not np.array_equal(a["10/action"], b["10/action"])
+
+    metrics = metrics_frame(episodes, traces, record)
+    assert set(metrics.detector) == set(DETECTORS)
+    demos = metrics[metrics.calibration == "demos"]
+    assert len(demos) == 1 and demos.detector.iloc[0] == "fork-monitor"
+    assert np.isfinite(record["libraries"]["0"]["threshold"])
+    roll = metrics[metrics.calibration == "rollouts"]
+    assert (roll.tpr == 0).all()  # no successful calibration rollout: no finite threshold, never an alarm
+
+    # resume: the recorded rollouts are reused, the records rebuilt identically
+    stamp = (out / "rollouts" / "n3_s0_BC-all.npz").stat().st_mtime_ns
+    run_eval(cfg, log=lambda *_: None)
+    assert (out / "rollouts" / "n3_s0_BC-all.npz").stat().st_mtime_ns == stamp
+    again = load_records(out)[1]
+    assert all(np.array_equal(again[k], traces[k]) for k in traces)
+
+    report = [sys.executable, str(REPO / "recipes" / "monitor_eval" / "report.py"), str(out)]
+    assert subprocess.run(report, capture_output=True, text=True).returncode == 0
+    for name in ("roc.png", "traces.png", "can_height.png"):
+        assert (out / name).stat().st_size > 0
+    assert subprocess.run([*report, "--check"], capture_output=True).returncode == 0
+    (out / "results.md").write_text((out / "results.md").read_text().replace("0.", "9.", 1))
+    assert subprocess.run([*report, "--check"], capture_output=True).returncode == 1
+    with pytest.raises(Exception, match="another config"):
+        run_eval(MonitorEvalConfig(**{**cfg.__dict__, "alpha": 0.3}), log=lambda *_: None)
+
+
+def test_failure_event_is_the_first_step_with_the_can_below_the_bins():
+    from lerobot_fork.sim.expert import CAN_GONE_Z
+
+    env = np.zeros((6, 14))
+    env[:, 9] = [0.9, 0.9, 0.85, CAN_GONE_Z - 0.01, 0.5, 0.5]  # observations before step 0 .. after step 4
+    assert failure_event({"obs": {"environment_state": env}}) == 2  # after step 2
+    env[:, 9] = 0.9
+    assert failure_event({"obs": {"environment_state": env}}) is None
+    assert json.dumps(MonitorEvalConfig(sweep="s", repo_id="r", root="x", out="o").__dict__, default=str)
+
+
+def test_failure_kinds_follow_the_can_height():
+    from lerobot_fork.experiments.monitor_eval import failure_kind
+
+    def ep(z, success=False):
+        env = np.zeros((len(z), 14))
+        env[:, 9] = z
+        return {"obs": {"environment_state": env}, "success": np.array(success)}
+
+    assert failure_kind(ep([0.83, 0.83, 0.84])) == "never lifted"
+    assert failure_kind(ep([0.83, 0.95, 0.70])) == "left the workspace"
+    assert failure_kind(ep([0.83, 0.95, 0.83])) == "dropped"
+    assert failure_kind(ep([0.83, 0.95, 0.95])) == "held at the horizon"
+    assert failure_kind(ep([0.83, 0.95, 0.86], success=True)) is None
