@@ -23,6 +23,9 @@ Presets:
                    --failure-modes toss,knock,dropback,hesitate --out outputs/gen/operator_mixed_s23.hdf5
                lerobot-fork convert robomimic --hdf5 outputs/gen/operator_mixed_s23.hdf5 --repo-id local/op23 \
                    --root outputs/ds/operator_mixed_s23
+             or, on another machine (where those commands give a file that differs in the last digits), the
+             copy the sweep read since 2026-12-18: tar -xJf recipes/lowdim_can/data/operator_mixed_s23.tar.xz \
+                   -C outputs/ds   (recipes/lowdim_can/data/README.md)
   smoke      a few steps and two rollouts, to check the plumbing (tests run it).
 """
 
