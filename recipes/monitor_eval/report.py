@@ -116,8 +116,12 @@ def plots(folder: Path) -> None:
                 ax.plot(over[0], tr[over[0]], "kx")
         if np.isfinite(row.threshold):
             ax.axhline(row.threshold, color="k", ls="--", lw=0.8)
+        if det in ("fork-monitor", "rnd"):  # CUSUM and RND errors span decades: linear near 0, log above
+            ax.set_yscale("symlog", linthresh=1.0)
+            ax.set_ylim(bottom=0)
         ax.set_ylabel(det)
-    axes[0].set_title(f"split seed {seed}: 3 successes (green), 3 failures (red); threshold (dashed), alarm (x)")
+    axes[0].set_title(f"split seed {seed}, test: 3 successes (green), 3 failures (red);\n"
+                      "threshold from calibration rollouts (dashed), first alarm (x)", fontsize=9)
     axes[-1].set_xlabel("step")
     fig.tight_layout()
     fig.savefig(folder / "traces.png", dpi=110)

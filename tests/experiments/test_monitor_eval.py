@@ -122,3 +122,12 @@ def test_failure_kinds_follow_the_can_height():
     assert failure_kind(ep([0.83, 0.95, 0.83])) == "dropped"
     assert failure_kind(ep([0.83, 0.95, 0.95])) == "held at the horizon"
     assert failure_kind(ep([0.83, 0.95, 0.86], success=True)) is None
+
+
+def test_every_committed_monitor_results_folder_matches_its_records():
+    folders = sorted((REPO / "recipes" / "monitor_eval" / "results").glob("*/"))
+    assert folders
+    for folder in folders:
+        done = subprocess.run([sys.executable, str(REPO / "recipes" / "monitor_eval" / "report.py"), str(folder),
+                               "--check"], capture_output=True, text=True)
+        assert done.returncode == 0, (folder, done.stdout, done.stderr)
