@@ -77,6 +77,7 @@ def test_the_protocol_records_every_detector_on_the_same_rollouts_and_reports_fr
     demos = metrics[metrics.calibration == "demos"]
     assert len(demos) == 1 and demos.detector.iloc[0] == "fork-monitor"
     assert np.isfinite(record["libraries"]["0"]["threshold"])
+    assert set(record["policies"]) == {"n3_s0_BC-all", "n3_s0_CoP-prefix"}
     roll = metrics[metrics.calibration == "rollouts"]
     assert (roll.tpr == 0).all()  # no successful calibration rollout: no finite threshold, never an alarm
 

@@ -198,10 +198,18 @@ def run_eval(cfg: MonitorEvalConfig, log=print) -> Path:
     if saved.is_file() and json.loads(saved.read_text()) != config:
         raise ForkError("this folder was started with another config; use a new --out", file=saved)
     saved.write_text(json.dumps(config, indent=1))
-    rows, traces, libraries = [], {}, {}
+    rows, traces, libraries, policies = [], {}, {}, {}
     features_map = RobosuiteCanEnvConfig().features_map
     for seed in cfg.split_seeds:
         paths = {m: record_rollouts(cfg, seed, m, log) for m in cfg.methods}
+        for m in cfg.methods:
+            result = run_dir(cfg, seed, m) / "result.json"
+            sweep_record = json.loads(result.read_text()) if result.is_file() else {}
+            policies[run_dir(cfg, seed, m).name] = {
+                "checkpoint": str(policy_path(cfg, seed, m)),
+                "sweep_success": sweep_record.get("success"),
+                "curated_dataset_sha256": sweep_record.get("curated", {}).get("dataset_sha256"),
+                "code_revision": sweep_record.get("code_revision")}
         library, lib_dir, rnd = build_split_library(cfg, seed)
         keys = observation_keys(lib_dir, features_map)
         libraries[seed] = {"folder": str(lib_dir.relative_to(out)), "threshold": library.threshold,
@@ -218,16 +226,17 @@ def run_eval(cfg: MonitorEvalConfig, log=print) -> Path:
                              "success": bool(ep["success"]), "steps": len(ep["action"]),
                              "event_step": failure_event(ep), "failure_kind": failure_kind(ep)})
                 traces[f"{eid}/can_z"] = np.asarray(ep["obs"]["environment_state"])[:, CAN_Z].astype(np.float32)
-    write_records(cfg, out, rows, traces, libraries)
+    write_records(cfg, out, rows, traces, libraries, policies)
     return out
 
 
-def write_records(cfg, out: Path, rows, traces, libraries) -> None:
+def write_records(cfg, out: Path, rows, traces, libraries, policies=None) -> None:
     tmp = out / f".traces.{os.getpid()}.npz"
     np.savez_compressed(tmp, **traces)
     os.replace(tmp, out / "traces.npz")
     (out / "episodes.json").write_text(json.dumps(rows, indent=0))
     record = {"config": asdict(cfg), "libraries": {str(k): v for k, v in libraries.items()},
+              "policies": policies or {},
               "code_revision": code_revision(), "environment": environment()}
     (out / "record.json").write_text(json.dumps(record, indent=1))
 
