@@ -63,8 +63,9 @@ def results_md(folder: Path) -> str:
         "Detectors on the test rollouts" + (" (split seeds pooled, each at its split's threshold)" if len(pooled)
                                             else "") + ":\n\n" + _table(head, COLUMNS[1:] if len(pooled) else COLUMNS),
         "Per split seed:\n\n" + _table(metrics[metrics.split_seed.astype(str) != "all"], COLUMNS),
-        "Thresholds (rollouts: conformal on the successful calibration rollouts of the split's policies; demos: "
-        "the library's own, on held-out successful demonstrations):\n\n"
+        "Calibrations: rollouts, a constant threshold, conformal on the successful calibration rollouts of the "
+        "split's policies; rollouts-band, a time-varying one on the same rollouts (failure_prediction.band); demos, "
+        "the library's own, on held-out successful demonstrations. Constant thresholds:\n\n"
         + _table(thr, ["split_seed", "detector", "calibration", "calibration_successes", "threshold", "note"]),
         "Rollouts per policy:\n\n" + _table(pol, ["split_seed", "method", "set", "rollouts", "success"]),
         "What the failed rollouts did with the can (all rollouts, fraction of the policy's failures; "

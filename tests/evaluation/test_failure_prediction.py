@@ -72,3 +72,23 @@ def test_calibrated_threshold_is_the_conformal_quantile_of_the_maxima():
     assert calibrated_threshold(traces, 0.05) == 19.0  # ceil(20 * 0.95) = 19th smallest
     with pytest.raises(ForkError):
         calibrated_threshold(traces[:5], 0.05)
+
+
+def test_a_band_follows_a_score_that_drifts_with_time_and_holds_its_false_alarm_rate():
+    from lerobot_fork.evaluation.failure_prediction import band, standardized
+
+    rng = np.random.default_rng(3)
+
+    def success(n=120):  # a score that rises with time on successes too
+        return np.linspace(0, 10, n) + rng.normal(0, 1, n)
+
+    b = band([success() for _ in range(80)], alpha=0.1)
+    assert b["mean"][-1] > b["mean"][0] + 8  # the band rises with the successes
+    fresh = [success() for _ in range(400)]
+    rate = np.mean([standardized(t, b).max() > b["tau"] for t in fresh])
+    assert rate < 0.1 + 3 * np.sqrt(0.1 * 0.9 / 400) + 0.05  # conformal: <= alpha up to sampling
+    early = np.r_[np.linspace(0, 1, 20) + 6.0, np.linspace(1, 10, 100)]  # high early, where successes are low
+    assert standardized(early, b)[:20].max() > b["tau"]  # caught early by the band
+    assert early.max() < np.max([t.max() for t in fresh])  # a constant threshold on the maximum could not
+    # past the band's length its last level holds
+    assert standardized(np.zeros(200), b)[150] == standardized(np.zeros(200), b)[119]

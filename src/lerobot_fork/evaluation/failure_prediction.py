@@ -114,3 +114,31 @@ def detector_metrics(traces: Sequence, failed: Sequence[bool], threshold,
 def calibrated_threshold(calibration_traces: Sequence, alpha: float) -> float:
     """The split-conformal threshold on the maxima of calibration successes' traces."""
     return conformal_threshold(np.array([np.max(t) for t in calibration_traces]), alpha)
+
+
+def band(calibration_traces: Sequence, alpha: float, floor: float = 1e-3) -> dict:
+    """A time-varying threshold (as FAIL-Detect and FIPER calibrate one per step), valid at the episode level by
+    split conformal: the calibration successes split in two by order (even: shape, odd: level); from the first
+    half the per-step mean m(t) and standard deviation sd(t) over the episodes still running at t (held at their
+    last value past the longest), sd floored at `floor` times the half's overall sd; then tau = the conformal
+    quantile at alpha of max_t (s(t) - m(t)) / sd(t) over the second half. Alarm when s(t) > m(t) + tau sd(t).
+    -> {"mean": [L], "sd": [L], "tau": float}."""
+    shape, level = list(calibration_traces[0::2]), list(calibration_traces[1::2])
+    if not shape:
+        raise ForkError("a band needs calibration episodes")
+    length = max(len(t) for t in shape)
+    padded = np.full((len(shape), length), np.nan)
+    for k, t in enumerate(shape):
+        padded[k, :len(t)] = t
+    mean, sd = np.nanmean(padded, 0), np.nanstd(padded, 0)
+    sd = np.maximum(sd, floor * max(float(np.nanstd(padded)), 1e-12))
+    b = {"mean": mean, "sd": sd}
+    tau = calibrated_threshold([standardized(t, b) for t in level], alpha)
+    return {**b, "tau": tau}
+
+
+def standardized(trace, b: dict) -> np.ndarray:
+    """(s(t) - m(t)) / sd(t), the band's m and sd held at their last value past its length."""
+    s = np.asarray(trace, np.float64)
+    idx = np.minimum(np.arange(len(s)), len(b["mean"]) - 1)
+    return (s - b["mean"][idx]) / b["sd"][idx]

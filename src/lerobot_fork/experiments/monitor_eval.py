@@ -33,11 +33,13 @@ import pandas as pd
 
 from lerobot_fork.errors import ForkError
 from lerobot_fork.evaluation.failure_prediction import (
+    band,
     calibrated_threshold,
     detector_metrics,
     elapsed_steps,
     roc_curve,
     running_mean,
+    standardized,
 )
 from lerobot_fork.monitor.rnd import RNDConfig
 from lerobot_fork.provenance import code_revision, environment
@@ -277,19 +279,34 @@ def thresholds(episodes: pd.DataFrame, traces: dict, record: dict) -> pd.DataFra
 
 def metrics_frame(episodes: pd.DataFrame, traces: dict, record: dict) -> pd.DataFrame:
     """Metrics on the test rollouts per (split seed or "all", detector, calibration); "all" pools the splits,
-    each episode alarmed at its own split's threshold."""
+    each episode alarmed at its own split's threshold. Calibration "rollouts-band": the time-varying threshold
+    of `failure_prediction.band` on the same calibration successes (not for length, which has no spread)."""
     thr = thresholds(episodes, traces, record)
     test = episodes[episodes.set == "test"]
+    alpha = record["config"]["alpha"]
+    scored = {}  # (detector, calibration) -> {split seed: (trace transform, threshold)}
+    for row in thr.itertuples():
+        scored.setdefault((row.detector, row.calibration), {})[row.split_seed] = (None, row.threshold)
+    for seed, eps in episodes.groupby("split_seed"):
+        cal = eps[(eps.set == "calibration") & eps.success].sort_values(["method", "seed"])
+        for det in DETECTORS[:-1]:
+            try:
+                b = band([traces[f"{e}/{det}"] for e in cal.episode], alpha)
+                scored.setdefault((det, "rollouts-band"), {})[seed] = (b, b["tau"])
+            except ForkError:
+                scored.setdefault((det, "rollouts-band"), {})[seed] = (None, float("inf"))
     rows = []
-    for (det, calib), tt in thr.groupby(["detector", "calibration"], sort=False):
-        by_seed = dict(zip(tt.split_seed, tt.threshold, strict=True))
+    for (det, calib), by_seed in sorted(scored.items(), key=lambda kv: (DETECTORS.index(kv[0][0]), kv[0][1])):
         groups = [(s, test[test.split_seed == s]) for s in sorted(by_seed)]
         if len(groups) > 1:
             groups.append(("all", test))
         for seed, eps in groups:
-            tr = [traces[f"{e}/{det}"] for e in eps.episode]
+            tr = []
+            for e, s in zip(eps.episode, eps.split_seed, strict=True):
+                b = by_seed[s][0]
+                tr.append(traces[f"{e}/{det}"] if b is None else standardized(traces[f"{e}/{det}"], b))
             events = [None if pd.isna(v) else int(v) for v in eps.event_step]
-            m = detector_metrics(tr, ~eps.success.to_numpy(), [by_seed[s] for s in eps.split_seed], events)
+            m = detector_metrics(tr, ~eps.success.to_numpy(), [by_seed[s][1] for s in eps.split_seed], events)
             rows.append({"split_seed": seed, "detector": det, "calibration": calib, **m})
     return pd.DataFrame(rows)
 
