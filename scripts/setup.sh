@@ -30,7 +30,7 @@ if [ ! -x .venv/bin/python ]; then
 fi
 .venv/bin/python -m pip install -q --upgrade pip
 echo "[setup] installing lerobot-fork and its dependencies (first time: a few minutes)" >&2
-.venv/bin/python -m pip install -q -e '.[dev,robomimic]'
+.venv/bin/python -m pip install -q -e '.[dev,robomimic,ray]'
 # robomimic for the export tests: its own pins conflict with lerobot's (pyproject.toml, extra "robomimic"), so the
 # package alone, without dependencies. Where it cannot be installed, say why in a file the tests read (they skip
 # with that reason) instead of failing the whole setup; a later setup tries again.

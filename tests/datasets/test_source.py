@@ -1,6 +1,7 @@
 """A damaged or incomplete input LeRobotDataset is one error line naming the damaged file (not the folder, not an
 offline hub lookup)."""
 
+import re
 import shutil
 
 import pytest
@@ -50,6 +51,8 @@ def test_damaged_dataset_names_the_file(plain, tmp_path, capsys, monkeypatch, ca
                      "--output-root", str(out), "--no-report"])
     assert code == 2
     lines = [line for line in capsys.readouterr().err.splitlines() if line.startswith("lerobot-fork curate: error:")]
-    assert len(lines) == 1 and f"file {root / relative}:" in lines[0] and words in lines[0], lines
+    # the file, and the episode being read where the damage shows while reading an episode's rows
+    named = re.search(rf"file {re.escape(str(root / relative))}(, episode \d+)?:", lines[0]) if lines else None
+    assert len(lines) == 1 and named and words in lines[0], lines
     assert "OfflineModeIsEnabled" not in lines[0] and not out.exists()
     assert [p for p in tmp_path.iterdir() if p.name.startswith(".out")] == []

@@ -71,6 +71,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="push the curated dataset as --output-repo-id with lerobot's push_to_hub")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output")
     p.add_argument("--no-report", action="store_true", help="skip the plots")
+    p.add_argument("--engine", choices=["local", "ray"], default="local",
+                   help="local: this process, memory bounded by one batch of pairs; ray: Ray Data (pip install "
+                        "'lerobot-fork[ray]'), same table and frames (docs/scale_out.md)")
+    p.add_argument("--ray-address", default=None,
+                   help="--engine ray: address of a running cluster (`ray start --head` prints it; default: a local "
+                        "cluster started for this run)")
+    p.add_argument("--workers", type=_positive, default=None,
+                   help="--engine ray: actors per stage (default: the cluster's CPUs)")
 
 
 def _rule(text: str) -> str:
@@ -115,7 +123,8 @@ def run(args) -> int:
     rules = ROBOMIMIC_RULES if args.format == "robomimic" else None
     result = curate(args.repo_id, args.root, args.output_repo_id, args.output_root, config,
                     overwrite=args.overwrite, report=not args.no_report, robomimic_rules=rules,
-                    push_to_hub=args.push_to_hub, source_check=not args.no_source_check)
+                    push_to_hub=args.push_to_hub, source_check=not args.no_source_check, engine=args.engine,
+                    ray_address=args.ray_address, workers=args.workers)
     s = result.summary
     for line in s.get("warnings", []):
         print(f"warning: {line}", file=sys.stderr)

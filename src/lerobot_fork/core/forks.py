@@ -41,6 +41,43 @@ class PairFork:
         """Fork position in the failure as a fraction of its length."""
         return self.tau_f / self.tf
 
+    @property
+    def score_max(self) -> float:
+        return float(self.score.max())
+
+    @property
+    def score_median(self) -> float:
+        return float(np.median(self.score))
+
+    def copy(self) -> PairFork:
+        """The same fork owning its arrays (not views into a BatchForks)."""
+        return PairFork(**{name: getattr(self, name).copy() if isinstance(getattr(self, name), np.ndarray)
+                           else getattr(self, name) for name in self.__dataclass_fields__})
+
+
+@dataclass(frozen=True)
+class ForkSummary:
+    """A PairFork's scalars, what the truncation table keeps of each pair (no signal arrays)."""
+
+    pair_id: object
+    ts: int
+    tf: int
+    tau_s: int
+    tau_f: int
+    keep_len: int
+    fallback: bool
+    score_max: float
+    score_median: float
+
+    @classmethod
+    def of(cls, fork: PairFork) -> ForkSummary:
+        return cls(fork.pair_id, fork.ts, fork.tf, fork.tau_s, fork.tau_f, fork.keep_len, fork.fallback,
+                   fork.score_max, fork.score_median)
+
+    @property
+    def fork_time(self) -> float:
+        return self.tau_f / self.tf
+
 
 @dataclass(frozen=True, eq=False)
 class BatchForks(Sequence):

@@ -26,7 +26,7 @@ import numpy as np
 from lerobot_fork import __version__
 from lerobot_fork.core import FailureFork, MinerConfig, apply_rule, get_preset
 from lerobot_fork.core.config import DEFAULT_PRESET
-from lerobot_fork.core.detectors import mine
+from lerobot_fork.curation import stream
 from lerobot_fork.curation.pairs import pair_episodes
 from lerobot_fork.curation.truncation import (
     TABLE_NAME,
@@ -91,27 +91,37 @@ class CurateResult:
 def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Path,
            config: CurateConfig = CurateConfig(), *, overwrite: bool = False, report: bool = True,
            progress: bool = True, robomimic_rules: tuple | None = None, push_to_hub: bool = False,
-           source_check: bool = True) -> CurateResult:
+           source_check: bool = True, engine: str = "local", ray_address: str | None = None,
+           workers: int | None = None) -> CurateResult:
     """Curate the LeRobotDataset `repo_id` (at `root`, or in lerobot's cache when root is None) into
     `output_root` (see module doc). The input is only read. robomimic_rules: also write
     `output_root/robomimic/curated.hdf5`, a copy of the source HDF5 with one filter key per rule (see
     robomimic_export; needs a dataset made by `lerobot-fork convert`); the source HDF5 must still have the
     sha256 the sidecar recorded, unless not `source_check`. push_to_hub: push the curated dataset with lerobot's
     own `LeRobotDataset.push_to_hub` once it is complete. Warnings (dtype casts, implausible values, the
-    converter's) are one line each in summary["warnings"], the report and meta/lerobot_fork_curation.json."""
+    converter's) are one line each in summary["warnings"], the report and meta/lerobot_fork_curation.json.
+
+    engine: where the reading, mining and writing run (curation.engines): "local" (this process, memory bounded
+    by one batch of pairs, curation.stream) or "ray" (Ray Data at `ray_address`, None = a local cluster, with
+    `workers` actors); both give the same truncation table, metadata and frames (the ray engine splits the
+    curated frames into other data files)."""
 
     from lerobot_fork.curation.labels import episode_labels
     from lerobot_fork.curation.roles import column_roles
     from lerobot_fork.datasets.lerobot_writer import write_lerobot_dataset
     from lerobot_fork.datasets.sidecar import SIDECAR_PATH, read_sidecar, write_sidecar
-    from lerobot_fork.datasets.source import open_source_dataset
-    from lerobot_fork.latent.observation_space import episode_columns
+    from lerobot_fork.datasets.source import open_source_metadata
 
     if config.on_bad_pair not in ("error", "skip"):
         raise ForkError(f"on_bad_pair must be 'error' or 'skip', got {config.on_bad_pair!r}")
+    from lerobot_fork.curation.engines import make_engine
+
     miner = config.miner()
     config = replace(config, rule=_check_rule(config.rule))
-    dataset = open_source_dataset(repo_id, root, progress=progress)
+    if engine == "ray" and config.space != "state":
+        raise ForkError("--engine ray mines state columns only for now; use --engine local for --space "
+                        f"{config.space}", key="engine")
+    dataset = open_source_metadata(repo_id, root, progress=progress)  # metadata; frames one episode at a time
     root, output_root = Path(dataset.root), Path(output_root)
     if output_root.resolve() == root.resolve() or output_root.resolve().is_relative_to(root.resolve()):
         raise ForkError("the output must not be the input dataset or lie inside it", file=output_root)
@@ -138,23 +148,30 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
                          quaternion_columns=quats, quaternion_source=quat_source,
                          discrete_action_columns=config.discrete_action_columns)
     labels = episode_labels(dataset, labels_file=config.labels, success_from=config.success_from, sidecar=sidecar)
-    state = episode_columns(dataset, episodes, roles.state_keys)  # {ep: [T, D]}
-    act = episode_columns(dataset, episodes, roles.action_keys)  # {ep: [T, A]}
-    records = episode_records(labels, state, sidecar)
+    features = {k: v for k, v in dataset.meta.features.items() if k not in DEFAULT_FEATURES}
+    video_keys = [k for k, ft in features.items() if ft["dtype"] == "video"]
+    if engine == "ray" and video_keys:
+        raise ForkError(f"--engine ray writes frame data only for now; video features {video_keys}: use --engine "
+                        "local", key="engine")
+    runner = make_engine(engine, ray_address, workers)
+    latent = None if config.space == "state" else _latent_observations(dataset, config, progress)  # {ep: [T, D]}
+    frames_of = stream.EpisodeInputs(dataset, roles, config, latent)
+    factory = (lambda: frames_of) if runner.name == "local" else stream.SourceSpec(repo_id, str(root), roles, config)
+    calibrate_on = stream.calibration_episodes(labels, lengths, miner)
+    scan = stream.scan(runner, factory, frames_of, episodes, keep=calibrate_on, progress=progress)
+    records = episode_records(labels, scan.first_states, sidecar)
     if sidecar is not None:
         _check_ground_truth(records, lengths, root / SIDECAR_PATH)
-    warnings += _value_warnings(dataset, root, state, roles.state_keys) + _value_warnings(dataset, root, act,
-                                                                                          roles.action_keys)
+    warnings += scan.warnings
     where = labels.source if sidecar is None or labels.source != "sidecar" else root / SIDECAR_PATH
     ep_pairs = pair_episodes(records, file=where, max_distance=config.max_pair_distance, mode=config.pairing)
-    obs = _mining_observations(dataset, state, roles, config, progress)
     if progress:
         print(f"labels: {labels.source}; pairs: {len(ep_pairs.pairs)} by {ep_pairs.source}; {roles.describe()}",
               file=sys.stderr)
 
     usable, skipped = [], {}
     for pid, s, f, dist in ep_pairs.pairs:
-        reason = _unusable(obs[s], obs[f], miner)
+        reason = _unusable(int(lengths[s]), int(lengths[f]), miner)
         if reason is None:
             usable.append((pid, s, f, dist))
         elif config.on_bad_pair == "skip":
@@ -164,12 +181,9 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
                             "--on-bad-pair skip to list such pairs in the report instead", file=root, episode=f)
     if not usable:
         raise ForkError("no usable success/failure pair", file=root)
-    successes = [(obs[e], act[e]) for e in episodes if records[e]["role"] == "success"
-                 and len(obs[e]) >= miner.min_length]
-    forks_batch = mine([(obs[s], act[s], obs[f], act[f]) for _, s, f, _ in usable], miner, [pid for pid, *_ in usable],
-                       continuous_actions=roles.continuous_action_columns,
-                       discrete_actions=roles.discrete_action_columns, successes=successes)
-    forks = {pid: forks_batch[k] for k, (pid, *_) in enumerate(usable)}
+    forks, report_forks, calibration = stream.mine_in_batches(usable, frames_of, miner, roles,
+                                                              [scan.kept[e] for e in calibrate_on],
+                                                              progress=progress, engine=runner, factory=factory)
 
     train = set(forks) if config.train_pairs is None else set(config.train_pairs) & set(forks)
     unknown = set(config.train_pairs or ()) - {pid for pid, *_ in ep_pairs.pairs}
@@ -184,7 +198,6 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
                            skipped, rule=config.rule, config_hash=miner.hash())
     table = to_frame(rows)
     summary = _summary(table, ep_pairs, skipped, miner, config, repo_id, root)
-    calibration = forks_batch.calibration
     summary.update(labels=labels.as_report(), pairing_detail=ep_pairs.as_report(), roles=roles.as_report(),
                    warnings=warnings, calibration=None if calibration is None else calibration.as_report(),
                    code_revision=code_revision())
@@ -192,15 +205,13 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
     if table["multiplicity"].sum() == 0:
         raise ForkError(f"rule {config.rule!r} keeps no episode", file=root)
 
-    features = {k: v for k, v in dataset.meta.features.items() if k not in DEFAULT_FEATURES}
-    video_keys = [k for k, ft in features.items() if ft["dtype"] == "video"]
     plan = [(int(r.episode_index), int(r.keep_len), c) for r in table.itertuples() for c in range(int(r.multiplicity))]
     out_episodes = [{"episode_index": k, "source_episode_index": ep, "keep_len": keep, "copy": c}
                     for k, (ep, keep, c) in enumerate(plan)]
 
     def frames():
         for ep, keep, _ in plan:
-            yield _episode_frames(dataset, ep, keep, features, video_keys)
+            yield stream.episode_frames(dataset, ep, keep, features, video_keys)
 
     def videos(staging: Path):
         from lerobot_fork.datasets.video_cut import write_kept_videos
@@ -236,13 +247,22 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
         if report:
             from lerobot_fork.curation.report import write_report
 
-            write_report(staging / "report", table, forks, summary, records)
+            write_report(staging / "report", table, report_forks, summary, records)
         else:
             write_table(table, staging / "report", "truncation")
 
-    write_lerobot_dataset(output_root, output_repo_id, dataset.meta.fps, features, _Sized(frames, len(plan)),
-                          robot_type=dataset.meta.robot_type, overwrite=overwrite, before_publish=publish,
-                          videos=videos if video_keys else None, progress=progress)
+    if runner.name == "local":
+        write_lerobot_dataset(output_root, output_repo_id, dataset.meta.fps, features, _Sized(frames, len(plan)),
+                              robot_type=dataset.meta.robot_type, overwrite=overwrite, before_publish=publish,
+                              videos=videos if video_keys else None, progress=progress)
+    else:
+        from lerobot_fork.datasets.lerobot_writer import staged_directory
+
+        with staged_directory(output_root, overwrite=overwrite) as staging:
+            stream.write_parallel(runner, factory, dataset, staging, output_repo_id, features,
+                                  [(ep, keep) for ep, keep, _ in plan], robot_type=dataset.meta.robot_type,
+                                  progress=progress)
+            publish(staging)
     if push_to_hub:
         from lerobot_fork.curation.publish import push_curated
 
@@ -267,10 +287,11 @@ class _Sized:
         return iter(self._make())
 
 
-def episode_records(labels, state: dict, sidecar: dict | None) -> list[dict]:
+def episode_records(labels, first_states: dict, sidecar: dict | None) -> list[dict]:
     """One record per episode (episode_index, success, role, pair_id, init_state, and the sidecar's fields with the
     generator's ground truth where there is one). Pair ids: the labels file's, else the sidecar's. Initial state: the sidecar's
-    (the simulator state) where there is one, else the first frame of the mined state columns."""
+    (the simulator state) where there is one, else the first frame of the mined state columns (`first_states`,
+    {episode: [D]})."""
     side = {r["episode_index"]: r for r in sidecar["episodes"]} if sidecar is not None else {}
     pair_ids = labels.pair_ids
     if pair_ids is None and side and all(r["pair_id"] is not None for r in side.values()):
@@ -281,7 +302,7 @@ def episode_records(labels, state: dict, sidecar: dict | None) -> list[dict]:
         success = bool(labels.success[e])
         records.append({**rec, "episode_index": e, "success": success, "role": "success" if success else "failure",
                         "pair_id": None if pair_ids is None else pair_ids[e],
-                        "init_state": list(rec["init_state"]) if rec else state[e][0].tolist(),
+                        "init_state": list(rec["init_state"]) if rec else first_states[e].tolist(),
                         "true_fork": rec.get("true_fork"), "command_fork": rec.get("command_fork"),
                         "failure_mode": rec.get("failure_mode")})
     return records
@@ -298,30 +319,6 @@ def _check_ground_truth(records: list[dict], lengths, where: Path) -> None:
                                 file=where, episode=ep, key=key)
         if rec.get("pair_id") is not None and rec["pair_id"] < 0:
             raise ForkError(f"pair id must be >= 0, found {rec['pair_id']}", file=where, episode=ep, key="pair_id")
-
-
-def _value_warnings(dataset, root: Path, arrays: dict, keys) -> list[str]:
-    """Warnings for the mined features of a LeRobotDataset: stored in a narrow dtype, or beyond the plausible
-    range (datasets.plausibility); NaN or inf is an error naming the episode and feature."""
-    from lerobot_fork.datasets.plausibility import Warnings
-
-    found = Warnings()
-    widths = [int(np.prod(dataset.meta.features[k]["shape"])) for k in keys]
-    where = root / "data"
-    for key in keys:
-        dtype = dataset.meta.features[key]["dtype"]
-        if dtype not in ("float32", "float64"):
-            found.add("dtype", f"float feature stored as {dtype}, cast to float64 for mining", file=where, key=key)
-    for ep, values in arrays.items():  # [T, sum widths]
-        start = 0
-        for key, width in zip(keys, widths):
-            part = values[:, start:start + width]
-            start += width
-            if not np.all(np.isfinite(part)):
-                frame = int(np.argwhere(~np.isfinite(part))[0][0])
-                raise ForkError(f"NaN/inf values, first at frame {frame}", file=where, episode=ep, key=key)
-            found.check(where, ep, key, part)  # [T, width] float64: the range
-    return found.lines()
 
 
 def _labelled(rec: dict) -> dict:
@@ -341,17 +338,14 @@ def _adapter_quaternions(dataset, sidecar, config):
     return (starts, f"adapter spec {sidecar['source']['adapter']}") if starts else (None, None)
 
 
-def _mining_observations(dataset, state: dict, roles, config, progress) -> dict:
-    from lerobot_fork.core.quaternions import continuous_quaternions
+def _latent_observations(dataset, config, progress) -> dict:
+    """{episode: [T, D]} the encoder's latents (or hybrid state + latents) of every episode, through the full
+    LeRobotDataset (the encoder decodes its cameras)."""
     from lerobot_fork.latent.observation_space import episode_observations
 
-    if config.space != "state":
-        return episode_observations(dataset, episode_indices=None, space=config.space, encoder=config.encoder,
-                                    encoder_weights=config.encoder_weights, cameras=config.cameras,
-                                    device=config.device, progress=progress)
-    if config.quaternion_continuity and roles.quaternion_starts:
-        return {e: continuous_quaternions(o, list(roles.quaternion_starts)) for e, o in state.items()}
-    return state
+    return episode_observations(dataset.full(progress), episode_indices=None, space=config.space,
+                                encoder=config.encoder, encoder_weights=config.encoder_weights,
+                                cameras=config.cameras, device=config.device, progress=progress)
 
 
 def _check_rule(rule: str) -> str:
@@ -375,29 +369,11 @@ def _rule_curation(rule, rule_pairs, records, lengths, pairs, held_out, seed, mi
     return {ep: (keep, mult) for ep, (_, keep, mult) in plan.items()}
 
 
-def _unusable(obs_s, obs_f, miner: MinerConfig) -> str | None:
-    for role, o in (("success", obs_s), ("failure", obs_f)):
-        if len(o) < miner.min_length:
-            return f"the {role} has {len(o)} frames, fewer than chunk + future = {miner.min_length}"
+def _unusable(len_s: int, len_f: int, miner: MinerConfig) -> str | None:
+    for role, n in (("success", len_s), ("failure", len_f)):
+        if n < miner.min_length:
+            return f"the {role} has {n} frames, fewer than chunk + future = {miner.min_length}"
     return None
-
-
-def _episode_frames(dataset, ep: int, keep: int, features: dict, video_keys=()) -> dict:
-    start = int(dataset.meta.episodes["dataset_from_index"][ep])
-    rows = dataset.hf_dataset.with_format("numpy")[start:start + keep]
-    frames = {}
-    for key, ft in features.items():
-        if key in video_keys:  # written by video_cut, not from frames
-            continue
-        values = rows[key]
-        if ft["dtype"] in ("image", "video"):
-            values = np.stack([np.asarray(v) for v in values])
-            if values.ndim == 4 and values.shape[1] in (1, 3) and values.shape[-1] not in (1, 3):
-                values = np.moveaxis(values, 1, -1)
-        frames[key] = np.asarray(values)
-    task_index = int(np.asarray(rows["task_index"])[0])
-    frames["task"] = dataset.meta.tasks.index[task_index]
-    return frames
 
 
 def _config_record(config: CurateConfig) -> dict:

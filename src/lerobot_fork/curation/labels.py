@@ -194,18 +194,23 @@ def _label(name: str, threshold) -> str:
 
 def _from_frames(dataset, key: str, threshold) -> dict:
     """Per episode: any frame true (next.success) or the last reward's test (next.reward)."""
-    values = np.asarray(dataset.hf_dataset.select_columns([key]).with_format("numpy")[:][key], np.float64)
-    values = values.reshape(len(values))  # [N]
-    if not np.isfinite(values).all():
-        raise ForkError("holds NaN or inf", file=Path(dataset.root) / "data", key=key)
-    starts = np.asarray(dataset.meta.episodes["dataset_from_index"], np.int64)
-    stops = np.asarray(dataset.meta.episodes["dataset_to_index"], np.int64)
+    reader = getattr(dataset, "episode_reader", None)  # a SourceDataset: one episode's column at a time
+    if reader is None:
+        values = np.asarray(dataset.hf_dataset.select_columns([key]).with_format("numpy")[:][key], np.float64)
+        values = values.reshape(len(values))  # [N]
+        starts = np.asarray(dataset.meta.episodes["dataset_from_index"], np.int64)
+        stops = np.asarray(dataset.meta.episodes["dataset_to_index"], np.int64)
+        episodes = (values[a:b] for a, b in zip(starts, stops))
+    else:
+        episodes = (reader.columns(e, [key]).reshape(-1) for e in range(reader.total_episodes))
     out = {}
-    for e, (a, b) in enumerate(zip(starts, stops)):
+    for e, frames in enumerate(episodes):  # [T] float64
+        if not np.isfinite(frames).all():
+            raise ForkError("holds NaN or inf", file=Path(dataset.root) / "data", key=key)
         if key == SUCCESS_FEATURE:
-            out[e] = bool((values[a:b] != 0).any())
+            out[e] = bool((frames != 0).any())
         else:
-            last = values[b - 1]
+            last = frames[-1]
             out[e] = bool(last >= threshold) if threshold is not None else bool(last > 0)
     return out
 

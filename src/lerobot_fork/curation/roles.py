@@ -118,9 +118,14 @@ def column_roles(dataset, *, state_keys=None, action_keys=None, quaternion_colum
                             missing_ok=True)
         source["discrete_actions"] = "roles file"
     else:
-        if action_values is None:
-            action_values = _all_values(dataset, action_keys)
-        discrete = infer_discrete_columns(action_values)
+        if action_values is not None:
+            discrete = infer_discrete_columns(action_values)
+        elif getattr(dataset, "episode_reader", None) is not None:  # a SourceDataset: one episode at a time
+            reader = dataset.episode_reader
+            discrete = discrete_columns_of((reader.columns(e, action_keys) for e in range(reader.total_episodes)),
+                                           len(action_names))
+        else:
+            discrete = infer_discrete_columns(_all_values(dataset, action_keys))
         source["discrete_actions"] = f"values (<= {MAX_DISCRETE_VALUES} distinct)"
     for d in discrete:
         if not 0 <= d < len(action_names):
@@ -171,6 +176,18 @@ def infer_discrete_columns(values: np.ndarray, max_values: int = MAX_DISCRETE_VA
     """
     values = np.asarray(values)
     return [j for j in range(values.shape[1]) if len(np.unique(values[:, j])) <= max_values]
+
+
+def discrete_columns_of(chunks, width: int, max_values: int = MAX_DISCRETE_VALUES) -> list[int]:
+    """`infer_discrete_columns` over the concatenation of `chunks` ([T_k, width] each), holding only each
+    column's distinct values (dropped once there are more than `max_values`)."""
+    seen: dict[int, np.ndarray] = {j: np.empty(0) for j in range(width)}
+    for values in chunks:
+        for j in list(seen):
+            seen[j] = np.union1d(seen[j], values[:, j])
+            if len(seen[j]) > max_values:
+                del seen[j]
+    return sorted(seen)
 
 
 def read_roles_file(root) -> dict | None:

@@ -6,7 +6,6 @@ import json
 import os
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
 COLUMNS = ["episode_index", "pair_id", "role", "split", "length", "tau_s", "tau_f", "fork_time", "keep_len",
@@ -65,8 +64,8 @@ def truncation_rows(records, lengths, pairs, forks, curation, held_out, skipped,
             "tau_s": None if fork is None else int(fork.tau_s), "tau_f": None if fork is None else int(fork.tau_f),
             "fork_time": None if fork is None else float(fork.tau_f / fork.tf),
             "keep_len": int(keep), "multiplicity": int(mult),
-            "score_max": None if fork is None else float(fork.score.max()),
-            "score_median": None if fork is None else float(np.median(fork.score)),
+            "score_max": None if fork is None else float(fork.score_max),
+            "score_median": None if fork is None else float(fork.score_median),
             "fallback": None if fork is None else bool(fork.fallback),
             "true_fork": rec.get("true_fork"), "command_fork": rec.get("command_fork"),
             "failure_mode": rec.get("failure_mode"),

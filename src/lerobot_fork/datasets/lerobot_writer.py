@@ -270,13 +270,10 @@ def _write_episodes(
             task = episode.get("task")
             if not isinstance(task, str) or not task:
                 raise ForkError("episode needs a non-empty 'task' string", episode=episode_index, key="task")
-            length = _episode_length(episode, array_features, episode_index)
-            columns = _episode_columns(episode, array_features, length, episode_index, data.total_frames, fps)
-
             if meta.tasks is None or task not in meta.tasks.index:
                 meta.save_episode_tasks([task])  # lerobot writes meta/tasks.parquet
-            columns["task_index"] = np.full(length, meta.get_task_index(task), dtype=np.int64)  # [T]
-            stats = _episode_stats(columns, all_features)
+            table, stats, length = episode_table(episode, array_features, all_features, hf_schema, episode_index,
+                                                 data.total_frames, fps, meta.get_task_index(task))
             extra = {}
             if videos is not None:
                 if episode_index >= len(videos):
@@ -284,13 +281,6 @@ def _write_episodes(
                 extra = dict(videos[episode_index].meta)
                 stats.update(videos[episode_index].stats)
                 stats = {k: stats[k] for k in all_features if k in stats}  # feature order, as lerobot's
-            table = pa.Table.from_arrays(
-                [
-                    _arrow_column(columns[key], hf_schema.field(key).type, all_features[key])
-                    for key in hf_schema.names
-                ],
-                schema=hf_schema,
-            )
             placement = data.append(table)
             episode_meta.append(
                 {"episode_index": episode_index, "tasks": [task], "length": length, **placement, **extra}
@@ -309,6 +299,20 @@ def _write_episodes(
     meta.info.splits = {"train": f"0:{meta.info.total_episodes}"}
     write_info(meta.info, root)
     write_stats(_ordered_stats(dataset_stats, all_features, stats), root)
+
+
+def episode_table(episode: EpisodeArrays, array_features: dict, all_features: dict, hf_schema: pa.Schema,
+                  episode_index: int, first_index: int, fps: int, task_index: int) -> tuple[pa.Table, dict, int]:
+    """One episode's data rows as lerobot's save_episode writes them, its per-episode stats, and its length."""
+    length = _episode_length(episode, array_features, episode_index)
+    columns = _episode_columns(episode, array_features, length, episode_index, first_index, fps)
+    columns["task_index"] = np.full(length, task_index, dtype=np.int64)  # [T]
+    stats = _episode_stats(columns, all_features)
+    table = pa.Table.from_arrays(
+        [_arrow_column(columns[key], hf_schema.field(key).type, all_features[key]) for key in hf_schema.names],
+        schema=hf_schema,
+    )
+    return table, stats, length
 
 
 def _ordered_stats(stats: dict, features: dict, example: dict) -> dict:

@@ -50,6 +50,15 @@ class Warnings:
             self.add("range", f"{int(big.sum())} value(s) beyond +-{self.plausible_abs:g} (max |x| {top:.3g}, "
                      f"first at frame {first}); flipped bytes or wrong units?", file=file, episode=episode, key=key)
 
+    def merge(self, other: Warnings) -> Warnings:
+        """Add what `other` collected after this one's (as if one collector had seen both, in that order)."""
+        for slot, (line, n) in other._seen.items():
+            if slot in self._seen:
+                self._seen[slot][1] += n
+            else:
+                self._seen[slot] = [line, n]
+        return self
+
     def lines(self) -> list[str]:
         return [line if n == 1 else f"{line} (and {n - 1} more episode(s))" for line, n in self._seen.values()]
 

@@ -109,10 +109,13 @@ def check_dataset_files(root: Path, *, read: bool = True) -> None:
 
     root = Path(root)
 
-    def parquet(path: Path, whole: bool):
+    def parquet(path: Path, whole: bool, columns=None):
         if not path.is_file():
             raise ForkError("file of the LeRobot dataset is missing (deleted or not downloaded?)", file=path)
         try:
+            if columns is not None:  # only the columns named that the file has (not the per-episode stats)
+                names = set(pq.read_schema(path).names)
+                return pq.read_table(path, columns=[c for c in columns if c in names])
             return pq.read_table(path) if whole else pq.read_metadata(path)
         except Exception as err:  # noqa: BLE001 - pyarrow's errors for a damaged file vary
             raise ForkError(f"damaged parquet file of the LeRobot dataset ({type(err).__name__}: "
@@ -137,9 +140,12 @@ def check_dataset_files(root: Path, *, read: bool = True) -> None:
     episode_files = sorted((root / "meta" / "episodes").glob("*/*.parquet"))
     if not episode_files:
         raise ForkError("no episode metadata (meta/episodes/chunk-*/file-*.parquet)", file=root / "meta" / "episodes")
-    episodes = [parquet(path, whole=True) for path in episode_files]
+    video_keys = [k for k, ft in (info.get("features") or {}).items() if ft.get("dtype") == "video"]
+    wanted = ["data/chunk_index", "data/file_index",
+              *[f"videos/{k}/{i}" for k in video_keys for i in ("chunk_index", "file_index")]]
     needed = set()
-    for table in episodes:
+    for path in episode_files:
+        table = parquet(path, whole=True, columns=wanted) if not read else parquet(path, whole=True)
         columns = table.column_names
         if "data/chunk_index" in columns and "data_path" in info:
             for chunk, file in zip(table["data/chunk_index"].to_pylist(), table["data/file_index"].to_pylist()):
@@ -155,3 +161,51 @@ def check_dataset_files(root: Path, *, read: bool = True) -> None:
             parquet(path, whole=read)
         elif not path.is_file():
             raise ForkError("video file of the LeRobot dataset is missing (deleted or not downloaded?)", file=path)
+
+
+class SourceDataset:
+    """What `curate` reads of a LeRobotDataset without loading its frames: lerobot's metadata (`meta`,
+    `features`, `root`) and an `EpisodeReader` (`episode_reader`) that reads one episode's rows at a time from the data files.
+    `full()` opens the LeRobotDataset itself (for decoding videos or running an encoder), once, when asked;
+    `hf_dataset` is its frames."""
+
+    def __init__(self, repo_id: str, root: Path, meta):
+        from lerobot_fork.datasets.episode_reader import EpisodeReader
+
+        self.repo_id, self.root, self.meta = repo_id, Path(root), meta
+        self.episode_reader = EpisodeReader(self.root, meta)
+        self._full = None
+
+    @property
+    def features(self) -> dict:
+        return self.meta.features
+
+    def full(self, progress: bool = False):
+        if self._full is None:
+            self._full = open_source_dataset(self.repo_id, self.root, progress=progress)
+        return self._full
+
+    @property
+    def hf_dataset(self):
+        return self.full().hf_dataset
+
+
+def open_source_metadata(repo_id: str, root: str | Path | None = None, *, progress: bool = True) -> SourceDataset:
+    """A SourceDataset for `repo_id` (found as `open_source_dataset` finds it). A dataset that is not on this
+    machine is downloaded whole first through `open_source_dataset` (online only)."""
+    from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
+
+    folder = resolve_root(repo_id, root)
+    if folder is None or not (folder / "meta" / "info.json").is_file():
+        dataset = open_source_dataset(repo_id, root, progress=progress)  # names the problem, or downloads
+        return SourceDataset(repo_id, Path(dataset.root), dataset.meta)
+    check_dataset_files(folder, read=False)
+    try:
+        meta = LeRobotDatasetMetadata(repo_id, root=folder)
+    except Exception as err:  # noqa: BLE001 - any load failure is bad input named by its file
+        check_dataset_files(folder, read=True)
+        raise ForkError(f"cannot load the LeRobot dataset's metadata {repo_id!r} ({type(err).__name__}: {err})",
+                        file=folder) from None
+    if meta.video_keys and progress:
+        say_video_backend()
+    return SourceDataset(repo_id, folder, meta)

@@ -1,0 +1,208 @@
+"""Benchmark: `lerobot-fork curate` at scale, local engine vs Ray Data, against a pass that only reads and writes.
+
+Writes (once, kept in --workdir) --pairs synthetic Can-sized pairs (23-D state, 7-D action, 90-150 frames;
+datasets.synthetic_pairs, generated arrays, no simulation) as a LeRobotDataset, then runs each engine in its
+own subprocess on it and samples the resident memory of that process and all its descendants (Ray's driver,
+raylet, GCS and workers included; shared pages count once per process) every 0.2 s:
+    copy     read every episode (EpisodeReader) and write it unchanged (the sequential writer): I/O alone
+    local    `lerobot-fork curate` (engine local)
+    rayN     `lerobot-fork curate --engine ray --workers N` (a local Ray cluster started by the run)
+and checks that every curate run wrote the same truncation table (bytes) and the same frames.
+Each run appends a record (wall s, peak MB, code revision, machine) to --record (JSON lines); --table
+rebuilds the markdown table from the records.
+
+    HF_HUB_OFFLINE=1 .venv/bin/python benchmarks/bench_scale.py --pairs 10000 --engines copy local ray1 ray2
+    HF_HUB_OFFLINE=1 .venv/bin/python benchmarks/bench_scale.py --pairs 1000 --engines local   # memory slope
+    .venv/bin/python benchmarks/bench_scale.py --table benchmarks/results/bench_scale.jsonl
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+RECORD = Path("benchmarks/results/bench_scale.jsonl")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--pairs", type=int, nargs="+", default=[10000])
+    parser.add_argument("--engines", nargs="+", default=["copy", "local", "ray1", "ray2"])
+    parser.add_argument("--workdir", type=Path, default=Path("outputs/bench_scale"))
+    parser.add_argument("--record", type=Path, default=RECORD)
+    parser.add_argument("--table", type=Path, default=None, help="only print the table of these records")
+    parser.add_argument("--copy-only", nargs=2, metavar=("SOURCE", "OUT"), help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.copy_only:
+        return _copy(Path(args.copy_only[0]), Path(args.copy_only[1]))
+    if args.table:
+        print(table([json.loads(line) for line in args.table.read_text().splitlines() if line.strip()]))
+        return 0
+    for pairs in args.pairs:
+        source = _source(args.workdir, pairs)
+        digests = {}
+        for engine in args.engines:
+            out = args.workdir / f"out_{pairs}_{engine}"
+            wall, peak, _ = _run(_command(engine, source, out), args.workdir / f"{pairs}_{engine}.log")
+            record = {"pairs": pairs, "engine": engine, "wall_s": round(wall, 2), "peak_mb": round(peak, 1),
+                      "frames_in": _frames(source), **_provenance()}
+            if engine != "copy":
+                digests[engine] = _digest(out)
+                record["table_sha256"], record["frames_sha256"] = digests[engine]
+            print(json.dumps(record))
+            args.record.parent.mkdir(parents=True, exist_ok=True)
+            with args.record.open("a") as f:
+                f.write(json.dumps(record) + "\n")
+        if len(set(digests.values())) > 1:
+            print(f"engines disagree at {pairs} pairs: {digests}", file=sys.stderr)
+            return 1
+    return 0
+
+
+def _source(workdir: Path, pairs: int) -> Path:
+    from lerobot_fork.datasets.synthetic_pairs import write_synthetic_pairs
+
+    root = workdir / f"synthetic_{pairs}"
+    if not (root / "meta" / "info.json").is_file():
+        t0 = time.perf_counter()
+        write_synthetic_pairs(root, f"local/synthetic_{pairs}", pairs=pairs, seed=0, overwrite=True)
+        print(f"wrote {pairs} synthetic pairs in {time.perf_counter() - t0:.0f} s: {root}", file=sys.stderr)
+    return root
+
+
+def _command(engine: str, source: Path, out: Path) -> list[str]:
+    if engine == "copy":
+        return [sys.executable, __file__, "--copy-only", str(source), str(out)]
+    exe = Path(sys.executable).with_name("lerobot-fork")
+    cmd = [str(exe), "curate", "--repo-id", f"local/{source.name}", "--root", str(source), "--output-repo-id",
+           f"local/{out.name}", "--output-root", str(out), "--labels", str(source.with_name(f"{source.name}_labels.parquet")),
+           "--overwrite", "--no-report"]
+    if engine.startswith("ray"):
+        cmd += ["--engine", "ray", "--workers", engine.removeprefix("ray") or "2"]
+    elif engine != "local":
+        raise SystemExit(f"unknown engine {engine!r}: copy, local, ray1, ray2, ...")
+    return cmd
+
+
+def _run(cmd: list[str], log: Path) -> tuple[float, float, Path]:
+    """Run `cmd`, sampling the RSS of its process tree; (wall s, peak MB, log file)."""
+    import psutil
+
+    env = {**os.environ, "HF_HUB_OFFLINE": "1", "RAY_worker_niceness": "0"}
+    peak = [0]
+    with log.open("w") as out:
+        t0 = time.perf_counter()
+        proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, env=env)
+        stop = threading.Event()
+
+        def sample():
+            root = psutil.Process(proc.pid)
+            while not stop.is_set():
+                try:
+                    procs = [root, *root.children(recursive=True)]
+                    total = 0
+                    for p in procs:
+                        try:
+                            total += p.memory_info().rss
+                        except psutil.Error:
+                            pass
+                    peak[0] = max(peak[0], total)
+                except psutil.Error:
+                    pass
+                stop.wait(0.2)
+
+        thread = threading.Thread(target=sample, daemon=True)
+        thread.start()
+        code = proc.wait()
+        wall = time.perf_counter() - t0
+        stop.set()
+        thread.join()
+    if code != 0:
+        raise SystemExit(f"{' '.join(cmd[:3])} ... failed ({code}); see {log}")
+    return wall, peak[0] / 2**20, log
+
+
+def _copy(source: Path, out: Path) -> int:
+    """Read every episode of `source` and write it unchanged with the sequential writer."""
+    from lerobot.utils.constants import DEFAULT_FEATURES
+
+    from lerobot_fork.curation.stream import episode_frames
+    from lerobot_fork.datasets.lerobot_writer import write_lerobot_dataset
+    from lerobot_fork.datasets.source import open_source_metadata
+
+    dataset = open_source_metadata(f"local/{source.name}", source, progress=False)
+    features = {k: v for k, v in dataset.meta.features.items() if k not in DEFAULT_FEATURES}
+    lengths = dataset.meta.episodes["length"]
+
+    class Episodes:
+        def __len__(self):
+            return len(lengths)
+
+        def __iter__(self):
+            return (episode_frames(dataset, ep, int(n), features) for ep, n in enumerate(lengths))
+
+    write_lerobot_dataset(out, f"local/{out.name}", dataset.meta.fps, features, Episodes(), overwrite=True)
+    return 0
+
+
+def _digest(out: Path) -> tuple[str, str]:
+    """sha256 of the truncation table file, and of every frame column over the data files in order (one hash per
+    column, so the split into files does not matter)."""
+    import numpy as np
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    table = hashlib.sha256((out / "meta" / "lerobot_fork_truncation.parquet").read_bytes()).hexdigest()
+    columns: dict = {}
+    for path in sorted((out / "data").glob("*/*.parquet")):
+        data = pq.read_table(path)
+        for name in data.schema.names:
+            column = data.column(name).combine_chunks()
+            while pa.types.is_fixed_size_list(column.type):
+                column = column.flatten()
+            columns.setdefault(name, hashlib.sha256()).update(np.asarray(column.to_numpy(zero_copy_only=False)).tobytes())
+    frames = hashlib.sha256("".join(f"{k}:{h.hexdigest()}" for k, h in sorted(columns.items())).encode())
+    return table, frames.hexdigest()
+
+
+def _frames(source: Path) -> int:
+    return int(json.loads((source / "meta" / "info.json").read_text())["total_frames"])
+
+
+def _provenance() -> dict:
+    from lerobot_fork.provenance import code_revision, environment
+
+    import importlib.metadata
+
+    try:
+        ray = importlib.metadata.version("ray")
+    except importlib.metadata.PackageNotFoundError:
+        ray = None
+    return {"code_revision": code_revision(), "cpu": environment().get("cpu"), "cores": os.cpu_count(), "ray": ray}
+
+
+def table(records: list[dict]) -> str:
+    """Markdown: per (pairs, engine) the latest record, with the ratios the issue asks for."""
+    latest = {}
+    for r in records:
+        latest[(r["pairs"], r["engine"])] = r
+    lines = ["| pairs | engine | frames in | wall s | peak MB | vs local | vs copy | code |",
+             "|---|---|---|---|---|---|---|---|"]
+    for (pairs, engine), r in sorted(latest.items()):
+        local, copy = latest.get((pairs, "local")), latest.get((pairs, "copy"))
+        vs_local = f"{local['wall_s'] / r['wall_s']:.2f}x" if local and engine != "local" else ""
+        vs_copy = f"{r['wall_s'] / copy['wall_s']:.2f}" if copy and engine != "copy" else ""
+        lines.append(f"| {pairs} | {engine} | {r['frames_in']} | {r['wall_s']:.1f} | {r['peak_mb']:.0f} | {vs_local} | "
+                     f"{vs_copy} | {r['code_revision'][:10]} |")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

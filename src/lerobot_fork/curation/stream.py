@@ -1,0 +1,283 @@
+"""The streaming parts of `curate`: memory bounded by one batch of pairs, whatever the number of episodes.
+
+Three passes over the source, each reading one episode's rows at a time (`datasets.episode_reader`):
+    scan    every episode's mined columns once: the first frame (initial state, for pairing), the value checks
+            (NaN/inf is an error, implausible values a warning), and the successes the `auto` detector
+            calibrates on (at most `CALIBRATION_SUCCESSES`, spread evenly over the successes)
+    mine    the usable pairs in batches of `MINE_BATCH` with one calibration; per pair only the fork's scalars
+            are kept (`ForkSummary`), and the full signals of the first `REPORT_PAIRS` pairs for the report
+    write   each curated episode's kept frames, read and handed to the writer one at a time
+What grows with the dataset is per-episode bookkeeping: the truncation table, the labels, the first frames.
+"""
+
+from __future__ import annotations
+
+import io
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from lerobot_fork.core.forks import ForkSummary
+
+CALIBRATION_SUCCESSES = 1000  # the null of `auto`: this many successes at most (it compares each with its nearest)
+MINE_BATCH = 512  # pairs mined per call
+SCAN_PART = 2000  # episodes per scan job
+WRITE_PART = 1000  # curated episodes per data file written by a parallel part
+REPORT_PAIRS = 1000  # pairs whose signals the report's curves choose from
+
+
+@dataclass(frozen=True)
+class Scan:
+    first_states: dict  # {episode: [D] float64} first frame of the mined state columns
+    warnings: list  # one line each
+    kept: dict  # {episode: (obs, act)} the episodes asked for (`keep`), as mined
+
+
+@dataclass
+class ScanPart:
+    first_states: dict
+    kept: dict
+    checks: tuple  # (state Warnings, action Warnings)
+
+
+@dataclass(frozen=True)
+class SourceSpec:
+    """How a worker opens the source itself (small and picklable)."""
+
+    repo_id: str
+    root: str
+    roles: object  # ColumnRoles
+    config: object  # CurateConfig
+
+    def __call__(self) -> EpisodeInputs:
+        from lerobot_fork.datasets.source import open_source_metadata
+
+        return EpisodeInputs(open_source_metadata(self.repo_id, self.root, progress=False), self.roles, self.config)
+
+
+class EpisodeInputs:
+    """What the miner reads of one episode: (obs [T, D], act [T, A]) float64, obs the mined observations
+    (state columns made sign-continuous in their quaternion blocks, or the precomputed latents)."""
+
+    def __init__(self, dataset, roles, config, latent: dict | None = None):
+        self.dataset, self.roles, self.config, self.latent = dataset, roles, config, latent
+        self.reader = dataset.episode_reader
+        self._widths = [[int(np.prod(dataset.meta.features[k]["shape"])) for k in keys]
+                        for keys in (roles.state_keys, roles.action_keys)]
+
+    def raw(self, ep: int, whole: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """(state [T, D], action [T, A]) float64 as stored. whole: decode every column of the episode's rows (the
+        scan does, so a damaged data file is named before anything is written)."""
+        keys = [*self.roles.state_keys, *self.roles.action_keys]
+        rows = self.reader.table(ep, None if whole else keys)
+        return (self.reader.columns(ep, self.roles.state_keys, rows=rows),
+                self.reader.columns(ep, self.roles.action_keys, rows=rows))
+
+    def observations(self, ep: int, state: np.ndarray) -> np.ndarray:
+        from lerobot_fork.core.quaternions import continuous_quaternions
+
+        if self.latent is not None:
+            return self.latent[ep]
+        if self.config.quaternion_continuity and self.roles.quaternion_starts:
+            return continuous_quaternions(state, list(self.roles.quaternion_starts))
+        return state
+
+    def __call__(self, ep: int) -> tuple[np.ndarray, np.ndarray]:
+        state, act = self.raw(ep)
+        return self.observations(ep, state), act
+
+    def scan_part(self, episodes, keep=()) -> ScanPart:
+        """Read `episodes`: first frames, value checks, and the mined inputs of those in `keep`."""
+        from lerobot_fork.datasets.plausibility import Warnings
+
+        keep, first, kept, checks = set(keep), {}, {}, (Warnings(), Warnings())
+        for ep in episodes:
+            state, act = self.raw(ep, whole=True)
+            self._check(ep, state, self.roles.state_keys, self._widths[0], checks[0])
+            self._check(ep, act, self.roles.action_keys, self._widths[1], checks[1])
+            first[ep] = state[0].copy()  # not a view: it would keep the whole episode alive
+            if ep in keep:
+                kept[ep] = (self.observations(ep, state), act)
+        return ScanPart(first, kept, checks)
+
+    def dtype_lines(self) -> tuple[list, list]:
+        """Warnings for mined features stored in a narrow dtype: (state lines, action lines)."""
+        from lerobot_fork.datasets.plausibility import Warnings
+
+        out = []
+        for keys in (self.roles.state_keys, self.roles.action_keys):
+            found = Warnings()
+            for key in keys:
+                dtype = self.dataset.meta.features[key]["dtype"]
+                if dtype not in ("float32", "float64"):
+                    found.add("dtype", f"float feature stored as {dtype}, cast to float64 for mining",
+                              file=Path(self.dataset.root) / "data", key=key)
+            out.append(found.lines())
+        return tuple(out)
+
+    def _check(self, ep, values, keys, widths, found):
+        from lerobot_fork.errors import ForkError
+
+        where = Path(self.dataset.root) / "data"
+        start = 0
+        for key, width in zip(keys, widths):
+            part = values[:, start:start + width]  # [T, width] float64
+            start += width
+            if not np.all(np.isfinite(part)):
+                frame = int(np.argwhere(~np.isfinite(part))[0][0])
+                raise ForkError(f"NaN/inf values, first at frame {frame}", file=where, episode=ep, key=key)
+            found.check(where, ep, key, part)
+
+
+def _scan_job(inputs: EpisodeInputs, item) -> ScanPart:
+    episodes, keep = item
+    return inputs.scan_part(episodes, keep)
+
+
+def scan(engine, factory, inputs: EpisodeInputs, episodes, keep=(), *, part: int = SCAN_PART,
+         progress: bool = True) -> Scan:
+    """Every episode read once (module doc), in parts of `part` episodes on `engine`."""
+    from lerobot_fork.curation.engines import chunks
+
+    episodes, keep = list(episodes), sorted(set(keep))
+    items = [(episodes[r.start:r.stop], [e for e in keep if episodes[r.start] <= e <= episodes[r.stop - 1]])
+             for r in chunks(len(episodes), part)]
+    first, kept, checks = {}, {}, None
+    with _bar(len(episodes), "scan", "episode", progress) as bar:
+        for result, (eps, _) in zip(engine.imap(factory, _scan_job, items, desc="scan"), items):
+            first.update(result.first_states)
+            kept.update(result.kept)
+            checks = result.checks if checks is None else tuple(a.merge(b) for a, b in zip(checks, result.checks))
+            bar.update(len(eps))
+    dtype = inputs.dtype_lines()
+    lines = dtype[0] + (checks[0].lines() if checks else []) + dtype[1] + (checks[1].lines() if checks else [])
+    return Scan(first, lines, kept)
+
+
+def calibration_episodes(labels, lengths, miner, limit: int | None = None) -> list[int]:
+    """The successes `auto` calibrates on: every success long enough to mine, in episode order, or `limit` of
+    them evenly spread over that order (the null's quantiles need hundreds, not all). Other detectors: none."""
+    if getattr(miner, "detector", None) != "auto":
+        return []
+    limit = CALIBRATION_SUCCESSES if limit is None else limit
+    eligible = [e for e in sorted(labels.success) if labels.success[e] and int(lengths[e]) >= miner.min_length]
+    if len(eligible) <= limit:
+        return eligible
+    picks = np.unique(np.round(np.linspace(0, len(eligible) - 1, limit)).astype(np.int64))
+    return [eligible[k] for k in picks]
+
+
+def _mine_job(inputs: EpisodeInputs, item):
+    """Mine one batch of pairs: (calibration, [(pair_id, ForkSummary)], {pair_id: PairFork} of `report_ids`)."""
+    from lerobot_fork.core.detectors import mine
+
+    part, miner, successes, calibration, report_ids = item
+    pairs = [(*inputs(s), *inputs(f)) for _, s, f, _ in part]
+    roles = inputs.roles
+    found = mine(pairs, miner, [pid for pid, *_ in part], continuous_actions=roles.continuous_action_columns,
+                 discrete_actions=roles.discrete_action_columns, successes=successes, calibration=calibration)
+    summaries = [(pid, ForkSummary.of(found[k])) for k, (pid, *_) in enumerate(part)]
+    report = {pid: found[k].copy() for k, (pid, *_) in enumerate(part) if pid in report_ids}
+    return found.calibration, summaries, report
+
+
+def mine_in_batches(usable, inputs: EpisodeInputs, miner, roles, successes, *, batch: int | None = None,
+                    report_pairs: int | None = None, progress: bool = True, engine=None, factory=None):
+    """Mine `usable` [(pair_id, success ep, failure ep, distance)] in batches with one calibration: the first
+    batch here (it learns the calibration on `successes` [(obs, act)] when the detector calibrates), the rest on
+    `engine` (None: here too). Returns ({pair_id: ForkSummary}, {pair_id: PairFork} of the first
+    `report_pairs` pairs, the calibration or None)."""
+    from lerobot_fork.curation.engines import LocalEngine
+
+    batch = MINE_BATCH if batch is None else batch
+    report_pairs = REPORT_PAIRS if report_pairs is None else report_pairs
+    report_ids = {pid for pid, *_ in usable[:report_pairs]}
+    parts = [usable[a:a + batch] for a in range(0, len(usable), batch)]
+    forks, report = {}, {}
+    with _bar(len(usable), "mine", "pair", progress) as bar:
+        calibration, summaries, found = _mine_job(inputs, (parts[0], miner, successes, None, report_ids))
+        forks.update(summaries)
+        report.update(found)
+        bar.update(len(parts[0]))
+        engine, factory = (LocalEngine(), lambda: inputs) if engine is None else (engine, factory)
+        items = [(part, miner, None, calibration, report_ids & {pid for pid, *_ in part}) for part in parts[1:]]
+        for (_, summaries, found), part in zip(engine.imap(factory, _mine_job, items, desc="mine"), parts[1:]):
+            forks.update(summaries)
+            report.update(found)
+            bar.update(len(part))
+    return forks, report, calibration
+
+
+def _write_job(inputs: EpisodeInputs, item) -> list[dict]:
+    from lerobot_fork.datasets.parallel_writer import write_part
+
+    staging, layout, part, plan, first_episode, first_index = item
+    frames = (episode_frames(inputs.dataset, ep, keep, layout.features) for ep, keep in plan)
+    return write_part(Path(staging), layout, part, frames, first_episode, first_index)
+
+
+def write_parallel(engine, factory, dataset, staging: Path, repo_id: str, features: dict, plan, *,
+                   part: int | None = None, robot_type=None, progress: bool = True) -> None:
+    """The curated frames of `plan` [(source episode, keep)] as a LeRobotDataset at `staging`, written in parts
+    of `part` episodes on `engine` (datasets.parallel_writer)."""
+    from lerobot_fork.datasets.parallel_writer import finish, prepare
+
+    part = WRITE_PART if part is None else part
+    tasks_of = dataset.meta.episodes["tasks"]
+    meta, layout = prepare(staging, repo_id, dataset.meta.fps, features,
+                           [tasks_of[ep][0] for ep, _ in plan], robot_type=robot_type)
+    items, first_index = [], 0
+    for k, a in enumerate(range(0, len(plan), part)):
+        items.append((str(staging), layout, k, plan[a:a + part], a, first_index))
+        first_index += sum(keep for _, keep in plan[a:a + part])
+    rows = []
+    with _bar(len(plan), "write", "episode", progress) as bar:
+        for result in engine.imap(factory, _write_job, items, desc="write"):
+            rows.extend(result)
+            bar.update(len(result))
+    finish(staging, meta, rows)
+
+
+class _bar:
+    """A tqdm bar of the driver's progress, closed on exit (Ray Data shows its own bars as well)."""
+
+    def __init__(self, total, desc, unit, progress):
+        from tqdm import tqdm
+
+        self._bar = tqdm(total=total, desc=desc, unit=unit, disable=not progress)
+
+    def __enter__(self):
+        return self._bar
+
+    def __exit__(self, *exc):
+        self._bar.close()
+
+
+def episode_frames(dataset, ep: int, keep: int, features: dict, video_keys=()) -> dict:
+    """The first `keep` frames of episode `ep` as the writer takes them: {feature: [keep, ...]} (image features
+    decoded to uint8 [keep, H, W, C]) and "task"."""
+    from lerobot_fork.datasets.episode_reader import column_array
+
+    keys = [k for k in features if k not in video_keys]  # video features are cut by video_cut, not from frames
+    rows = dataset.episode_reader.table(ep, [*keys, "task_index"], stop=keep)
+
+    frames = {}
+    for key in keys:
+        if features[key]["dtype"] == "image":
+            frames[key] = np.stack([_decode_image(v) for v in rows.column(key).to_pylist()])
+        else:
+            frames[key] = column_array(rows.column(key))
+    task_index = int(rows.column("task_index")[0].as_py())
+    frames["task"] = dataset.meta.tasks.index[task_index]
+    return frames
+
+
+def _decode_image(value) -> np.ndarray:
+    """A stored image feature (lerobot's {bytes, path} struct) as uint8 [H, W, C], as `datasets.Image` decodes it."""
+    import PIL.Image
+
+    data = value["bytes"] if value.get("bytes") is not None else Path(value["path"]).read_bytes()
+    with PIL.Image.open(io.BytesIO(data)) as image:
+        array = np.asarray(image)
+    return array[..., None] if array.ndim == 2 else array

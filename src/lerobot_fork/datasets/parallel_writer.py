@@ -1,0 +1,119 @@
+"""Write a LeRobotDataset v3.0 in parts that can run anywhere (Ray tasks), then its metadata once.
+
+`write_lerobot_dataset` writes episodes one after another, and lerobot's file-size rule decides which data file
+each goes to, so no episode can be written before the one ahead of it. Here part k holds a contiguous run of
+output episodes whose global episode and frame indices the caller knows beforehand (from the kept lengths);
+each part writes its own data file (chunk k // chunks_size, file k % chunks_size) under a temporary name and
+renames it when complete, so a part that runs again (a retried task) replaces its file whole. `finish` then
+writes meta/episodes, info.json and stats.json with lerobot's functions, folding the per-episode stats in
+episode order as the sequential writer does: every frame and stats.json equal the sequential writer's, only
+the split into data files differs.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+import pyarrow.parquet as pq
+from lerobot.datasets.compute_stats import aggregate_stats
+from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
+from lerobot.datasets.feature_utils import get_hf_features_from_features
+from lerobot.datasets.io_utils import write_info, write_stats
+from lerobot.utils.utils import flatten_dict
+
+from lerobot_fork.datasets.lerobot_writer import (
+    EpisodeArrays,
+    _checked_features,
+    _EpisodeMetaFiles,
+    _ordered_stats,
+    episode_table,
+)
+from lerobot_fork.errors import ForkError
+
+
+@dataclass(frozen=True)
+class Layout:
+    """What a part needs to know of the dataset being written (small, picklable)."""
+
+    features: dict  # user features, checked
+    all_features: dict  # with lerobot's default features, in its order
+    fps: int
+    data_path: str
+    chunks_size: int
+    tasks: tuple  # task index = position
+
+
+def prepare(staging: Path, repo_id: str, fps: int, features: dict, tasks, *, robot_type=None):
+    """Create the dataset's metadata at `staging` (lerobot's `LeRobotDatasetMetadata.create`, tasks in the order
+    given) and return (meta, Layout) for the parts."""
+    features = _checked_features(features)
+    if any(ft["dtype"] == "video" for ft in features.values()):
+        raise ForkError("the parallel writer writes frame data only (no video features)")
+    meta = LeRobotDatasetMetadata.create(repo_id, fps=fps, features=features, robot_type=robot_type, root=staging,
+                                         use_videos=False)
+    tasks = list(dict.fromkeys(tasks))
+    if not tasks:
+        raise ForkError("no episodes to write", file=staging)
+    meta.save_episode_tasks(tasks)
+    layout = Layout(features, dict(meta.features), int(fps), meta.data_path, int(meta.chunks_size), tuple(tasks))
+    return meta, layout
+
+
+def write_part(staging: Path, layout: Layout, part: int, episodes: Iterable[EpisodeArrays], first_episode: int,
+               first_index: int) -> list[dict]:
+    """Write `episodes` (output episodes first_episode, first_episode + 1, ..., frames from global index
+    first_index on) as part `part`'s data file. Returns one row per episode: its meta/episodes fields and
+    "stats" (lerobot's per-episode stats)."""
+    hf_schema = get_hf_features_from_features(layout.all_features).arrow_schema
+    chunk, file = divmod(int(part), layout.chunks_size)
+    path = Path(staging) / layout.data_path.format(chunk_index=chunk, file_index=file)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.partial-{os.getpid()}")
+    rows, index, writer = [], int(first_index), None
+    try:
+        for k, episode in enumerate(episodes):
+            task = episode.get("task")
+            if task not in layout.tasks:
+                raise ForkError(f"task {task!r} was not declared to prepare()", episode=first_episode + k, key="task")
+            table, stats, length = episode_table(episode, layout.features, layout.all_features, hf_schema,
+                                                 first_episode + k, index, layout.fps, layout.tasks.index(task))
+            if writer is None:
+                writer = pq.ParquetWriter(tmp, schema=table.schema, compression="snappy", use_dictionary=True)
+            writer.write_table(table)
+            rows.append({"episode_index": first_episode + k, "tasks": [task], "length": length,
+                         "data/chunk_index": chunk, "data/file_index": file, "dataset_from_index": index,
+                         "dataset_to_index": index + length, "stats": stats})
+            index += length
+        if writer is not None:
+            writer.close()
+            writer = None
+            os.replace(tmp, path)
+    finally:
+        if writer is not None:
+            writer.close()
+        tmp.unlink(missing_ok=True)
+    return rows
+
+
+def finish(staging: Path, meta, rows: list[dict]) -> None:
+    """meta/episodes, info.json and stats.json of the episodes the parts wrote (`rows`, every part's, any order)."""
+    rows = sorted(rows, key=lambda r: r["episode_index"])
+    if not rows or [r["episode_index"] for r in rows] != list(range(len(rows))):
+        raise ForkError("the parts do not hold episodes 0..N-1 exactly once", file=staging)
+    episode_meta, dataset_stats, stats = _EpisodeMetaFiles(staging, meta), None, None
+    try:
+        for row in rows:
+            stats = row["stats"]
+            episode_meta.append({k: v for k, v in row.items() if k != "stats"} | flatten_dict({"stats": stats}))
+            dataset_stats = stats if dataset_stats is None else aggregate_stats([dataset_stats, stats])
+    finally:
+        episode_meta.close()
+    meta.info.total_episodes = episode_meta.total_episodes
+    meta.info.total_frames = int(rows[-1]["dataset_to_index"])
+    meta.info.total_tasks = len(meta.tasks)
+    meta.info.splits = {"train": f"0:{meta.info.total_episodes}"}
+    write_info(meta.info, staging)
+    write_stats(_ordered_stats(dataset_stats, meta.features, stats), staging)

@@ -1,0 +1,133 @@
+"""`curate --engine ray` on a local Ray cluster started here: the same truncation table, metadata and frames as
+the local engine, an output lerobot loads, and a worker killed mid-run retried without a trace."""
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+ray = pytest.importorskip("ray", reason="the ray extra is not installed (pip install 'lerobot-fork[ray]')")
+
+from lerobot.datasets.lerobot_dataset import LeRobotDataset  # noqa: E402
+
+from lerobot_fork.curation import stream  # noqa: E402
+from lerobot_fork.curation.curate import CurateConfig, curate  # noqa: E402
+from lerobot_fork.datasets.synthetic_pairs import write_synthetic_pairs  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    yield
+    ray.shutdown()
+
+
+@pytest.fixture(scope="module")
+def synthetic(tmp_path_factory):
+    root = tmp_path_factory.mktemp("syn") / "syn"
+    out = write_synthetic_pairs(root, "local/syn", pairs=12, seed=11, dim=6, adim=3, lengths=(40, 60), progress=False)
+    return root, out["labels"]
+
+
+def _frames(root, repo):
+    ds = LeRobotDataset(repo, root=root, video_backend="pyav")
+    return ds, ds.hf_dataset.with_format("numpy")[:]
+
+
+def _curation_record(root):
+    record = json.loads((root / "meta" / "lerobot_fork_curation.json").read_text())
+    return record
+
+
+@pytest.mark.parametrize("preset", ["auto", "paper"])
+def test_ray_equals_local(cluster, synthetic, tmp_path, monkeypatch, preset):
+    root, labels = synthetic
+    monkeypatch.setattr(stream, "MINE_BATCH", 4)  # several mining jobs
+    monkeypatch.setattr(stream, "SCAN_PART", 7)
+    monkeypatch.setattr(stream, "WRITE_PART", 5)  # several data files
+    config = CurateConfig(preset=preset, labels=str(labels))
+    local = curate("local/syn", root, "local/a", tmp_path / "a", config, progress=False)
+    far = curate("local/syn", root, "local/b", tmp_path / "b", config, progress=False, engine="ray")
+    pd.testing.assert_frame_equal(local.table, far.table)
+    for path in ("meta/lerobot_fork_truncation.parquet", "meta/stats.json", "meta/tasks.parquet",
+                 "report/summary.json"):
+        assert (tmp_path / "a" / path).read_bytes() == (tmp_path / "b" / path).read_bytes(), path
+    assert _curation_record(tmp_path / "a") == _curation_record(tmp_path / "b")
+    ds_a, a = _frames(tmp_path / "a", "local/a")
+    ds_b, b = _frames(tmp_path / "b", "local/b")
+    assert ds_b.meta.total_episodes == ds_a.meta.total_episodes and len(a["index"]) == len(b["index"])
+    for key in a:
+        np.testing.assert_array_equal(np.asarray(a[key]), np.asarray(b[key]), err_msg=key)
+    assert len(list((tmp_path / "b" / "data").glob("*/*.parquet"))) > 1
+    for ep in range(ds_a.meta.total_episodes):
+        for col in ("length", "dataset_from_index", "dataset_to_index"):
+            assert ds_a.meta.episodes[col][ep] == ds_b.meta.episodes[col][ep]
+
+
+def _staged_data(parent, name):
+    return list(parent.glob(f".{name}.partial-*/{name}/data/*/*.parquet"))
+
+
+def test_a_worker_killed_mid_run_is_retried_and_the_output_is_identical(cluster, synthetic, tmp_path, monkeypatch):
+    import threading
+    import time
+
+    import psutil
+
+    root, labels = synthetic
+    for name, value in (("MINE_BATCH", 2), ("SCAN_PART", 3), ("WRITE_PART", 1)):  # many small jobs
+        monkeypatch.setattr(stream, name, value)
+    config = CurateConfig(labels=str(labels))
+    local = curate("local/syn", root, "local/a", tmp_path / "a", config, progress=False)
+    killed, done = [], threading.Event()
+
+    def kill_one_writer():  # once the write stage has a file in the staging folder, kill a Ray map worker
+        while not done.is_set() and not killed:
+            if _staged_data(tmp_path, "b"):
+                for proc in psutil.process_iter(["cmdline"]):
+                    if "MapWorker" in " ".join(proc.info["cmdline"] or []):
+                        proc.kill()
+                        killed.append(proc.pid)
+                        break
+            time.sleep(0.05)
+
+    thread = threading.Thread(target=kill_one_writer, daemon=True)
+    thread.start()
+    try:
+        far = curate("local/syn", root, "local/b", tmp_path / "b", config, progress=False, engine="ray")
+    finally:
+        done.set()
+        thread.join()
+    assert killed, "no Ray worker was running during the write stage"
+    pd.testing.assert_frame_equal(local.table, far.table)
+    _, a = _frames(tmp_path / "a", "local/a")
+    _, b = _frames(tmp_path / "b", "local/b")
+    for key in a:
+        np.testing.assert_array_equal(np.asarray(a[key]), np.asarray(b[key]), err_msg=key)
+    assert not list((tmp_path / "b" / "data").glob("*/.*partial*"))  # no half-written part left
+
+
+def test_a_killed_driver_leaves_no_output(cluster, synthetic, tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    root, labels = synthetic
+    out = tmp_path / "out"
+    exe = Path(sys.executable).with_name("lerobot-fork")
+    address = ray.get_runtime_context().gcs_address
+    proc = subprocess.Popen([str(exe), "curate", "--repo-id", "local/syn", "--root", str(root), "--output-repo-id",
+                             "local/out", "--output-root", str(out), "--labels", str(labels), "--engine", "ray",
+                             "--ray-address", address], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            env={**os.environ, "HF_HUB_OFFLINE": "1"})
+    deadline = time.time() + 300
+    while time.time() < deadline and proc.poll() is None and not list(tmp_path.glob(".out.partial-*/out/meta")):
+        time.sleep(0.05)
+    assert proc.poll() is None, "the run ended before it could be killed"
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert not out.exists()

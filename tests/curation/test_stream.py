@@ -1,0 +1,108 @@
+"""The streaming curate: batch size and the calibration cap change nothing they should not, and a state-space
+curation never loads the whole dataset."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from lerobot_fork.core import get_preset
+from lerobot_fork.core.detectors import mine
+from lerobot_fork.core.synthetic import planted_task
+from lerobot_fork.curation import stream
+from lerobot_fork.curation.curate import CurateConfig, curate
+from lerobot_fork.curation.labels import Labels
+from lerobot_fork.curation.roles import discrete_columns_of, infer_discrete_columns
+from lerobot_fork.datasets.source import SourceDataset
+from lerobot_fork.datasets.synthetic_pairs import write_synthetic_pairs
+
+
+class _Roles:
+    continuous_action_columns, discrete_action_columns = None, ()
+
+
+class _Inputs:
+    roles = _Roles()
+
+    def __init__(self, episodes):
+        self.episodes = episodes
+
+    def __call__(self, ep):
+        return self.episodes[ep]
+
+
+@pytest.mark.parametrize("preset", ["paper", "auto", "action_onset", "onset"])
+def test_batches_give_the_forks_of_one_call(preset):
+    pairs = [p[:4] for p in planted_task(np.random.default_rng(3), pairs=7, dim=6, adim=3)]
+    episodes = {}
+    usable = []
+    for k, (os_, as_, of, af) in enumerate(pairs):
+        episodes[2 * k], episodes[2 * k + 1] = (os_, as_), (of, af)
+        usable.append((k, 2 * k, 2 * k + 1, None))
+    miner = get_preset(preset)
+    successes = [episodes[2 * k] for k in range(len(pairs))]
+    whole = mine(pairs, miner, list(range(len(pairs))), successes=successes)
+    forks, report, _ = stream.mine_in_batches(usable, _Inputs(episodes), miner, _Roles(), successes, batch=3,
+                                              report_pairs=4, progress=False)
+    assert [(f.tau_s, f.tau_f, f.keep_len, f.fallback) for f in forks.values()] == \
+        [(whole[k].tau_s, whole[k].tau_f, whole[k].keep_len, whole[k].fallback) for k in range(len(pairs))]
+    assert [f.score_max for f in forks.values()] == [whole[k].score_max for k in range(len(pairs))]
+    assert sorted(report) == [0, 1, 2, 3]
+    np.testing.assert_array_equal(report[3].score, whole[3].score)
+
+
+def test_calibration_set_is_capped_and_spread():
+    success = {e: e % 2 == 0 for e in range(40)}
+    labels = Labels(success, "test")
+    lengths = np.full(40, 50)
+    lengths[0] = get_preset("auto").min_length - 1  # too short to mine
+    miner = get_preset("auto")
+    picked = stream.calibration_episodes(labels, lengths, miner, limit=100)
+    assert picked == list(range(2, 40, 2))
+    capped = stream.calibration_episodes(labels, lengths, miner, limit=5)
+    assert capped == [2, 10, 20, 30, 38] and len(set(capped)) == 5
+    assert stream.calibration_episodes(labels, lengths, get_preset("paper")) == []
+
+
+def test_discrete_columns_streamed_equal_whole():
+    rng = np.random.default_rng(0)
+    values = np.stack([rng.normal(size=300), rng.choice([-1.0, 1.0], 300), rng.choice([0.0, 0.5, 1.0], 300),
+                       rng.choice([0.0, 1.0, 2.0, 3.0], 300)], 1)
+    chunks = [values[a:a + 37] for a in range(0, 300, 37)]
+    assert discrete_columns_of(chunks, 4) == infer_discrete_columns(values) == [1, 2]
+
+
+@pytest.fixture(scope="module")
+def synthetic(tmp_path_factory):
+    root = tmp_path_factory.mktemp("syn") / "syn"
+    out = write_synthetic_pairs(root, "local/syn", pairs=9, seed=7, dim=6, adim=3, lengths=(50, 70), progress=False)
+    return root, out["labels"]
+
+
+def test_state_curation_reads_episodes_not_the_whole_dataset(synthetic, tmp_path, monkeypatch):
+    root, labels = synthetic
+
+    def refuse(self, progress=False):
+        raise AssertionError("the whole LeRobotDataset was loaded")
+
+    monkeypatch.setattr(SourceDataset, "full", refuse)
+    res = curate("local/syn", root, "local/out", tmp_path / "out", CurateConfig(labels=str(labels)), progress=False)
+    assert res.summary["pairs"] == 9
+
+
+@pytest.mark.parametrize("preset", ["auto", "paper"])
+def test_output_does_not_depend_on_batch_size_or_a_cap_above_the_successes(synthetic, tmp_path, monkeypatch,
+                                                                           preset):
+    root, labels = synthetic
+    config = CurateConfig(preset=preset, labels=str(labels))
+    first = curate("local/syn", root, "local/a", tmp_path / "a", config, progress=False)
+    monkeypatch.setattr(stream, "MINE_BATCH", 2)
+    monkeypatch.setattr(stream, "CALIBRATION_SUCCESSES", 9)
+    monkeypatch.setattr(stream, "REPORT_PAIRS", 3)
+    second = curate("local/syn", root, "local/b", tmp_path / "b", config, progress=False)
+    pd.testing.assert_frame_equal(first.table, second.table)
+    for path in ("meta/lerobot_fork_truncation.parquet", "meta/stats.json", "data/chunk-000/file-000.parquet"):
+        assert (tmp_path / "a" / path).read_bytes() == (tmp_path / "b" / path).read_bytes(), path
+    if preset == "auto":  # a cap below the successes calibrates on fewer, and says so
+        monkeypatch.setattr(stream, "CALIBRATION_SUCCESSES", 4)
+        third = curate("local/syn", root, "local/c", tmp_path / "c", config, progress=False)
+        assert third.summary["calibration"] != first.summary["calibration"]
