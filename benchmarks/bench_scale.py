@@ -50,9 +50,10 @@ def main(argv: list[str] | None = None) -> int:
         digests = {}
         for engine in args.engines:
             out = args.workdir / f"out_{pairs}_{engine}"
+            load = round(os.getloadavg()[0], 2)  # > 0.5: something else ran, the wall time is not comparable
             wall, peak, _ = _run(_command(engine, source, out), args.workdir / f"{pairs}_{engine}.log")
             record = {"pairs": pairs, "engine": engine, "wall_s": round(wall, 2), "peak_mb": round(peak, 1),
-                      "frames_in": _frames(source), **_provenance()}
+                      "frames_in": _frames(source), "load_before": load, **_provenance()}
             if engine != "copy":
                 digests[engine] = _digest(out)
                 record["table_sha256"], record["frames_sha256"] = digests[engine]
@@ -193,15 +194,21 @@ def table(records: list[dict]) -> str:
     latest = {}
     for r in records:
         latest[(r["pairs"], r["engine"])] = r
-    lines = ["| pairs | engine | frames in | wall s | peak MB | vs local | vs copy | code |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = ["| pairs | engine | frames in | wall s | peak MB | vs local | vs copy | load before | code |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for (pairs, engine), r in sorted(latest.items()):
         local, copy = latest.get((pairs, "local")), latest.get((pairs, "copy"))
         vs_local = f"{local['wall_s'] / r['wall_s']:.2f}x" if local and engine != "local" else ""
         vs_copy = f"{r['wall_s'] / copy['wall_s']:.2f}" if copy and engine != "copy" else ""
         lines.append(f"| {pairs} | {engine} | {r['frames_in']} | {r['wall_s']:.1f} | {r['peak_mb']:.0f} | {vs_local} | "
-                     f"{vs_copy} | {r['code_revision'][:10]} |")
+                     f"{vs_copy} | {r.get('load_before', '')} | {_revision(r['code_revision'])} |")
     return "\n".join(lines)
+
+
+def _revision(rev) -> str:
+    if isinstance(rev, dict):
+        return rev.get("git_commit", "")[:10] + (" (dirty)" if rev.get("dirty") else "")
+    return str(rev)[:10]
 
 
 if __name__ == "__main__":

@@ -64,7 +64,7 @@ class RayEngine:
         rows = [{"k": k, "item": pickle.dumps(x)} for k, x in enumerate(items)]
         ds = ray.data.from_items(rows, override_num_blocks=len(rows))
         out = ds.map_batches(_Apply, fn_constructor_args=(factory, fn), batch_size=1, batch_format="numpy",
-                             concurrency=(1, min(self.workers, len(rows))), num_cpus=1)
+                             concurrency=min(self.workers, len(rows)), num_cpus=1)
         expected = 0
         for row in out.iter_rows():
             if int(row["k"]) != expected:
