@@ -193,7 +193,9 @@ def mine_in_batches(usable, inputs: EpisodeInputs, miner, roles, successes, *, b
     batch = MINE_BATCH if batch is None else batch
     report_pairs = REPORT_PAIRS if report_pairs is None else report_pairs
     report_ids = {pid for pid, *_ in usable[:report_pairs]}
-    parts = [usable[a:a + batch] for a in range(0, len(usable), batch)]
+    where = getattr(getattr(inputs, "reader", None), "file_of", None)  # pairs grouped by data file: few open
+    order = sorted(usable, key=lambda p: (where(p[1]), where(p[2]), p[0])) if where else list(usable)
+    parts = [order[a:a + batch] for a in range(0, len(order), batch)]
     forks, report = {}, {}
     with _bar(len(usable), "mine", "pair", progress) as bar:
         calibration, summaries, found = _mine_job(inputs, (parts[0], miner, successes, None, report_ids))
@@ -206,6 +208,8 @@ def mine_in_batches(usable, inputs: EpisodeInputs, miner, roles, successes, *, b
             forks.update(summaries)
             report.update(found)
             bar.update(len(part))
+    forks = {pid: forks[pid] for pid, *_ in usable}  # in the pairs' order, whatever the mining order was
+    report = {pid: report[pid] for pid, *_ in usable if pid in report}
     return forks, report, calibration
 
 

@@ -21,9 +21,11 @@ from lerobot_fork.errors import ForkError
 
 class EpisodeReader:
     """Episodes of the LeRobotDataset at `root` (`meta`: its LeRobotDatasetMetadata, loaded when None).
-    Keeps at most `max_open` parquet files open (least recently used closed first)."""
+    Keeps at most `max_open` parquet files open (least recently used closed first): an open file holds its
+    footer, one entry per row group (about 35 MB for a 100 MB file of 5,000 low-dim episodes), so this bounds
+    the reader's memory whatever the dataset's size."""
 
-    def __init__(self, root: Path, meta=None, *, max_open: int = 8):
+    def __init__(self, root: Path, meta=None, *, max_open: int = 4):
         from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
 
         self.root = Path(root)
@@ -46,6 +48,10 @@ class EpisodeReader:
 
     def length(self, ep: int) -> int:
         return int(self._to[ep] - self._from[ep])
+
+    def file_of(self, ep: int) -> tuple[int, int]:
+        """(chunk, file) of the data file holding episode `ep`."""
+        return self._file_of[ep]
 
     def path(self, ep: int) -> Path:
         chunk, file = self._file_of[ep]

@@ -101,8 +101,9 @@ def open_source_dataset(repo_id: str, root: str | Path | None = None, *, progres
 def check_dataset_files(root: Path, *, read: bool = True) -> None:
     """Raise a ForkError naming the first missing or unreadable file of the LeRobotDataset v3 at `root`:
     meta/info.json, meta/stats.json, meta/tasks.parquet, meta/episodes/*, and the data and video files the
-    episodes point to. `read=False` only checks that they exist and that the metadata parses (cheap, before
-    loading); `read=True` also reads every parquet file whole (after a load failed, to name the culprit)."""
+    episodes point to. `read=False` only checks that they exist, that the metadata parses and that each data file
+    ends in a parquet footer (cheap, before loading); `read=True` also reads every parquet file whole (after a
+    load failed, to name the culprit)."""
     import json
 
     import pyarrow.parquet as pq
@@ -116,7 +117,17 @@ def check_dataset_files(root: Path, *, read: bool = True) -> None:
             if columns is not None:  # only the columns named that the file has (not the per-episode stats)
                 names = set(pq.read_schema(path).names)
                 return pq.read_table(path, columns=[c for c in columns if c in names])
-            return pq.read_table(path) if whole else pq.read_metadata(path)
+            if whole:
+                return pq.read_table(path)
+            # cheap: the footer's length and magic at the end (parsing every data file's footer, tens of MB
+            # each for thousands of episodes, is left to the reader of each episode, which names the file too)
+            with path.open("rb") as f:
+                size = f.seek(0, 2)
+                f.seek(max(size - 8, 0))
+                tail = f.read(8)
+            if size < 12 or tail[4:] != b"PAR1" or int.from_bytes(tail[:4], "little") > size - 12:
+                raise ValueError("no parquet footer at the end of the file (truncated?)")
+            return None
         except Exception as err:  # noqa: BLE001 - pyarrow's errors for a damaged file vary
             raise ForkError(f"damaged parquet file of the LeRobot dataset ({type(err).__name__}: "
                             f"{' '.join(str(err).split())[:200]})", file=path) from None
@@ -190,18 +201,52 @@ class SourceDataset:
         return self.full().hf_dataset
 
 
+def _metadata_class():
+    """lerobot's LeRobotDatasetMetadata, reading meta/episodes without the per-episode stats columns.
+
+    lerobot's `load_episodes` loads every meta/episodes file whole through `Dataset.from_parquet` (an Arrow copy
+    on disk, mapped: about 0.5 GB resident at 20,000 low-dim episodes) and then drops the `stats/*` columns
+    from view. This reads only the other columns (pyarrow column projection), so `meta.episodes` holds the
+    same columns and values in a few MB; info, tasks and stats.json come from lerobot's own loaders."""
+    from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
+
+    class EpisodesWithoutStats(LeRobotDatasetMetadata):
+        def _load_metadata(self):
+            import datasets
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+            from lerobot.datasets.io_utils import load_info, load_stats, load_tasks
+            from lerobot.datasets.utils import EPISODES_DIR, check_version_compatibility
+            from lerobot.datasets.dataset_metadata import CODEBASE_VERSION
+
+            self.info = load_info(self.root)
+            check_version_compatibility(self.repo_id, self._version, CODEBASE_VERSION)
+            self.tasks = load_tasks(self.root) if self.total_tasks > 0 else None
+            self.episodes = None
+            if self.total_episodes > 0:
+                paths = sorted((Path(self.root) / EPISODES_DIR).glob("*/*.parquet"))
+                if not paths:
+                    raise FileNotFoundError(Path(self.root) / EPISODES_DIR)
+                tables = []
+                for path in paths:
+                    names = [n for n in pq.read_schema(path).names if not n.startswith("stats/")]
+                    tables.append(pq.read_table(path, columns=names))
+                self.episodes = datasets.Dataset(pa.concat_tables(tables, promote_options="default"))
+            self.stats = load_stats(self.root)
+
+    return EpisodesWithoutStats
+
+
 def open_source_metadata(repo_id: str, root: str | Path | None = None, *, progress: bool = True) -> SourceDataset:
     """A SourceDataset for `repo_id` (found as `open_source_dataset` finds it). A dataset that is not on this
     machine is downloaded whole first through `open_source_dataset` (online only)."""
-    from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
-
     folder = resolve_root(repo_id, root)
     if folder is None or not (folder / "meta" / "info.json").is_file():
         dataset = open_source_dataset(repo_id, root, progress=progress)  # names the problem, or downloads
         return SourceDataset(repo_id, Path(dataset.root), dataset.meta)
     check_dataset_files(folder, read=False)
     try:
-        meta = LeRobotDatasetMetadata(repo_id, root=folder)
+        meta = _metadata_class()(repo_id, root=folder)
     except Exception as err:  # noqa: BLE001 - any load failure is bad input named by its file
         check_dataset_files(folder, read=True)
         raise ForkError(f"cannot load the LeRobot dataset's metadata {repo_id!r} ({type(err).__name__}: {err})",
