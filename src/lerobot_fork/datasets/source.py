@@ -215,9 +215,9 @@ def _metadata_class():
             import datasets
             import pyarrow as pa
             import pyarrow.parquet as pq
+            from lerobot.datasets.dataset_metadata import CODEBASE_VERSION
             from lerobot.datasets.io_utils import load_info, load_stats, load_tasks
             from lerobot.datasets.utils import EPISODES_DIR, check_version_compatibility
-            from lerobot.datasets.dataset_metadata import CODEBASE_VERSION
 
             self.info = load_info(self.root)
             check_version_compatibility(self.repo_id, self._version, CODEBASE_VERSION)
