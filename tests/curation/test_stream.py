@@ -106,3 +106,18 @@ def test_output_does_not_depend_on_batch_size_or_a_cap_above_the_successes(synth
         monkeypatch.setattr(stream, "CALIBRATION_SUCCESSES", 4)
         third = curate("local/syn", root, "local/c", tmp_path / "c", config, progress=False)
         assert third.summary["calibration"] != first.summary["calibration"]
+
+
+def test_the_scan_keeps_first_frames_not_whole_episodes(synthetic):
+    """A first frame kept as a view of its episode would keep every episode's frames alive."""
+    from lerobot_fork.curation.engines import LocalEngine
+    from lerobot_fork.curation.roles import column_roles
+    from lerobot_fork.datasets.source import open_source_metadata
+
+    root, _ = synthetic
+    source = open_source_metadata("local/syn", root, progress=False)
+    inputs = stream.EpisodeInputs(source, column_roles(source), CurateConfig())
+    scan = stream.scan(LocalEngine(), lambda: inputs, inputs, range(source.meta.total_episodes), progress=False)
+    assert len(scan.first_states) == source.meta.total_episodes
+    assert all(v.base is None and v.shape == (6,) for v in scan.first_states.values())
+    assert not [c for c in source.meta.episodes.column_names if c.startswith("stats/")]
