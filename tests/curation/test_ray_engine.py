@@ -9,11 +9,11 @@ import pytest
 
 ray = pytest.importorskip("ray", reason="the ray extra is not installed (pip install 'lerobot-fork[ray]')")
 
-from lerobot.datasets.lerobot_dataset import LeRobotDataset  # noqa: E402
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-from lerobot_fork.curation import stream  # noqa: E402
-from lerobot_fork.curation.curate import CurateConfig, curate  # noqa: E402
-from lerobot_fork.datasets.synthetic_pairs import write_synthetic_pairs  # noqa: E402
+from lerobot_fork.curation import stream
+from lerobot_fork.curation.curate import CurateConfig, curate
+from lerobot_fork.datasets.synthetic_pairs import write_synthetic_pairs
 
 
 @pytest.fixture(scope="module")
@@ -36,8 +36,7 @@ def _frames(root, repo):
 
 
 def _curation_record(root):
-    record = json.loads((root / "meta" / "lerobot_fork_curation.json").read_text())
-    return record
+    return json.loads((root / "meta" / "lerobot_fork_curation.json").read_text())
 
 
 @pytest.mark.parametrize("preset", ["auto", "paper"])

@@ -41,7 +41,7 @@ def test_batches_give_the_forks_of_one_call(preset):
     miner = get_preset(preset)
     successes = [episodes[2 * k] for k in range(len(pairs))]
     whole = mine(pairs, miner, list(range(len(pairs))), successes=successes)
-    forks, report, _ = stream.mine_in_batches(usable, _Inputs(episodes), miner, _Roles(), successes, batch=3,
+    forks, report, _ = stream.mine_in_batches(usable, _Inputs(episodes), miner, successes, batch=3,
                                               report_pairs=4, progress=False)
     assert [(f.tau_s, f.tau_f, f.keep_len, f.fallback) for f in forks.values()] == \
         [(whole[k].tau_s, whole[k].tau_f, whole[k].keep_len, whole[k].fallback) for k in range(len(pairs))]

@@ -106,6 +106,7 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
     `workers` actors); both give the same truncation table, metadata and frames (the ray engine splits the
     curated frames into other data files)."""
 
+    from lerobot_fork.curation.engines import make_engine
     from lerobot_fork.curation.labels import episode_labels
     from lerobot_fork.curation.roles import column_roles
     from lerobot_fork.datasets.lerobot_writer import write_lerobot_dataset
@@ -114,8 +115,6 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
 
     if config.on_bad_pair not in ("error", "skip"):
         raise ForkError(f"on_bad_pair must be 'error' or 'skip', got {config.on_bad_pair!r}")
-    from lerobot_fork.curation.engines import make_engine
-
     miner = config.miner()
     config = replace(config, rule=_check_rule(config.rule))
     if engine == "ray" and config.space != "state":
@@ -181,7 +180,7 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
                             "--on-bad-pair skip to list such pairs in the report instead", file=root, episode=f)
     if not usable:
         raise ForkError("no usable success/failure pair", file=root)
-    forks, report_forks, calibration = stream.mine_in_batches(usable, frames_of, miner, roles,
+    forks, report_forks, calibration = stream.mine_in_batches(usable, frames_of, miner,
                                                               [scan.kept[e] for e in calibrate_on],
                                                               progress=progress, engine=runner, factory=factory)
 

@@ -25,8 +25,7 @@ class LocalEngine:
     name = "local"
     workers = 1
 
-    def imap(self, factory: Callable, fn: Callable, items: Iterable, *, desc: str = "", total: int | None = None,
-             progress: bool = True) -> Iterator:
+    def imap(self, factory: Callable, fn: Callable, items: Iterable, *, desc: str = "") -> Iterator:
         context = factory()
         for item in items:
             yield fn(context, item)
@@ -51,8 +50,7 @@ class RayEngine:
         cpus = int(ray.cluster_resources().get("CPU", 1))
         self.workers = max(1, min(int(workers or cpus), cpus))
 
-    def imap(self, factory: Callable, fn: Callable, items: Iterable, *, desc: str = "", total: int | None = None,
-             progress: bool = True) -> Iterator:
+    def imap(self, factory: Callable, fn: Callable, items: Iterable, *, desc: str = "") -> Iterator:
         import ray.data
 
         items = list(items)
@@ -60,7 +58,6 @@ class RayEngine:
             return
         context = ray.data.DataContext.get_current()
         context.execution_options.preserve_order = True
-        context.enable_progress_bars = progress
         rows = [{"k": k, "item": pickle.dumps(x)} for k, x in enumerate(items)]
         ds = ray.data.from_items(rows, override_num_blocks=len(rows))
         out = ds.map_batches(_Apply, fn_constructor_args=(factory, fn), batch_size=1, batch_format="numpy",

@@ -135,16 +135,18 @@ def _scan_job(inputs: EpisodeInputs, item) -> ScanPart:
     return inputs.scan_part(episodes, keep)
 
 
-def scan(engine, factory, inputs: EpisodeInputs, episodes, keep=(), *, part: int = SCAN_PART,
+def scan(engine, factory, inputs: EpisodeInputs, episodes, keep=(), *, part: int | None = None,
          progress: bool = True) -> Scan:
-    """Every episode read once (module doc), in parts of `part` episodes on `engine`."""
+    """Every episode read once (module doc), in parts of `part` episodes (None: SCAN_PART) on `engine`."""
+    from tqdm import tqdm
+
     from lerobot_fork.curation.engines import chunks
 
-    episodes, keep = list(episodes), sorted(set(keep))
-    items = [(episodes[r.start:r.stop], [e for e in keep if episodes[r.start] <= e <= episodes[r.stop - 1]])
-             for r in chunks(len(episodes), part)]
+    episodes, keep = list(episodes), set(keep)
+    items = [(episodes[r.start:r.stop], sorted(keep.intersection(episodes[r.start:r.stop])))
+             for r in chunks(len(episodes), SCAN_PART if part is None else part)]
     first, kept, checks = {}, {}, None
-    with _bar(len(episodes), "scan", "episode", progress) as bar:
+    with tqdm(total=len(episodes), desc="scan", unit="episode", disable=not progress) as bar:
         for result, (eps, _) in zip(engine.imap(factory, _scan_job, items, desc="scan"), items):
             first.update(result.first_states)
             kept.update(result.kept)
@@ -182,12 +184,14 @@ def _mine_job(inputs: EpisodeInputs, item):
     return found.calibration, summaries, report
 
 
-def mine_in_batches(usable, inputs: EpisodeInputs, miner, roles, successes, *, batch: int | None = None,
+def mine_in_batches(usable, inputs: EpisodeInputs, miner, successes, *, batch: int | None = None,
                     report_pairs: int | None = None, progress: bool = True, engine=None, factory=None):
     """Mine `usable` [(pair_id, success ep, failure ep, distance)] in batches with one calibration: the first
     batch here (it learns the calibration on `successes` [(obs, act)] when the detector calibrates), the rest on
     `engine` (None: here too). Returns ({pair_id: ForkSummary}, {pair_id: PairFork} of the first
-    `report_pairs` pairs, the calibration or None)."""
+    `report_pairs` pairs, the calibration or None). The column roles are `inputs.roles`."""
+    from tqdm import tqdm
+
     from lerobot_fork.curation.engines import LocalEngine
 
     batch = MINE_BATCH if batch is None else batch
@@ -197,7 +201,7 @@ def mine_in_batches(usable, inputs: EpisodeInputs, miner, roles, successes, *, b
     order = sorted(usable, key=lambda p: (where(p[1]), where(p[2]), p[0])) if where else list(usable)
     parts = [order[a:a + batch] for a in range(0, len(order), batch)]
     forks, report = {}, {}
-    with _bar(len(usable), "mine", "pair", progress) as bar:
+    with tqdm(total=len(usable), desc="mine", unit="pair", disable=not progress) as bar:
         calibration, summaries, found = _mine_job(inputs, (parts[0], miner, successes, None, report_ids))
         forks.update(summaries)
         report.update(found)
@@ -225,6 +229,8 @@ def write_parallel(engine, factory, dataset, staging: Path, repo_id: str, featur
                    part: int | None = None, robot_type=None, progress: bool = True) -> None:
     """The curated frames of `plan` [(source episode, keep)] as a LeRobotDataset at `staging`, written in parts
     of `part` episodes on `engine` (datasets.parallel_writer)."""
+    from tqdm import tqdm
+
     from lerobot_fork.datasets.parallel_writer import finish, prepare
 
     part = WRITE_PART if part is None else part
@@ -236,26 +242,11 @@ def write_parallel(engine, factory, dataset, staging: Path, repo_id: str, featur
         items.append((str(staging), layout, k, plan[a:a + part], a, first_index))
         first_index += sum(keep for _, keep in plan[a:a + part])
     rows = []
-    with _bar(len(plan), "write", "episode", progress) as bar:
+    with tqdm(total=len(plan), desc="write", unit="episode", disable=not progress) as bar:
         for result in engine.imap(factory, _write_job, items, desc="write"):
             rows.extend(result)
             bar.update(len(result))
     finish(staging, meta, rows)
-
-
-class _bar:
-    """A tqdm bar of the driver's progress, closed on exit (Ray Data shows its own bars as well)."""
-
-    def __init__(self, total, desc, unit, progress):
-        from tqdm import tqdm
-
-        self._bar = tqdm(total=total, desc=desc, unit=unit, disable=not progress)
-
-    def __enter__(self):
-        return self._bar
-
-    def __exit__(self, *exc):
-        self._bar.close()
 
 
 def episode_frames(dataset, ep: int, keep: int, features: dict, video_keys=()) -> dict:
