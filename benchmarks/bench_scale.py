@@ -45,6 +45,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.table:
         print(table([json.loads(line) for line in args.table.read_text().splitlines() if line.strip()]))
         return 0
+    provenance = _provenance()  # before the first record is appended (the record file is in the repository)
     for pairs in args.pairs:
         source = _source(args.workdir, pairs)
         digests = {}
@@ -53,7 +54,7 @@ def main(argv: list[str] | None = None) -> int:
             load = round(os.getloadavg()[0], 2)  # > 0.5: something else ran, the wall time is not comparable
             wall, peak, _ = _run(_command(engine, source, out), args.workdir / f"{pairs}_{engine}.log")
             record = {"pairs": pairs, "engine": engine, "wall_s": round(wall, 2), "peak_mb": round(peak, 1),
-                      "frames_in": _frames(source), "load_before": load, **_provenance()}
+                      "frames_in": _frames(source), "load_before": load, **provenance}
             if engine != "copy":
                 digests[engine] = _digest(out)
                 record["table_sha256"], record["frames_sha256"] = digests[engine]

@@ -81,11 +81,11 @@ def test_a_worker_killed_mid_run_is_retried_and_the_output_is_identical(cluster,
     local = curate("local/syn", root, "local/a", tmp_path / "a", config, progress=False)
     killed, done = [], threading.Event()
 
-    def kill_one_writer():  # once the write stage has a file in the staging folder, kill a Ray map worker
+    def kill_one_writer():  # once the write stage has a file in the staging folder, kill a Ray worker
         while not done.is_set() and not killed:
             if _staged_data(tmp_path, "b"):
                 for proc in psutil.process_iter(["cmdline"]):
-                    if "MapWorker" in " ".join(proc.info["cmdline"] or []):
+                    if "CurateWorker" in " ".join(proc.info["cmdline"] or []):
                         proc.kill()
                         killed.append(proc.pid)
                         break

@@ -107,8 +107,9 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
     curated frames into other data files)."""
 
     from lerobot_fork.curation.engines import make_engine
-    from lerobot_fork.curation.labels import episode_labels
-    from lerobot_fork.curation.roles import column_roles
+    from lerobot_fork.curation.labels import episode_labels, flag_features
+    from lerobot_fork.curation.roles import MAX_DISCRETE_VALUES, PENDING, column_roles
+    from lerobot_fork.datasets.episode_reader import episodes_column
     from lerobot_fork.datasets.lerobot_writer import write_lerobot_dataset
     from lerobot_fork.datasets.sidecar import SIDECAR_PATH, read_sidecar, write_sidecar
     from lerobot_fork.datasets.source import open_source_metadata
@@ -141,127 +142,137 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
             warnings.append(f"file {sidecar['source']['file']}: not checked against the sha256 the sidecar "
                             "recorded (--no-source-check); the robomimic export may differ from the LeRobot dataset")
     episodes = list(range(dataset.meta.total_episodes))
-    lengths = np.asarray(dataset.meta.episodes["length"], np.int64)
+    lengths = episodes_column(dataset.meta.episodes, "length", np.int64)
     quats, quat_source = _adapter_quaternions(dataset, sidecar, config)
     roles = column_roles(dataset, state_keys=config.state_keys, action_keys=config.action_keys,
                          quaternion_columns=quats, quaternion_source=quat_source,
-                         discrete_action_columns=config.discrete_action_columns)
-    labels = episode_labels(dataset, labels_file=config.labels, success_from=config.success_from, sidecar=sidecar)
+                         discrete_action_columns=config.discrete_action_columns, defer_discrete=True)
+    flags = flag_features(dataset)  # frame-level outcome features: summarized by the scan, labelled after it
+    label_args = {"labels_file": config.labels, "success_from": config.success_from, "sidecar": sidecar}
+    labels = None if flags else episode_labels(dataset, **label_args)  # no frames needed: errors before any work
     features = {k: v for k, v in dataset.meta.features.items() if k not in DEFAULT_FEATURES}
     video_keys = [k for k, ft in features.items() if ft["dtype"] == "video"]
     if engine == "ray" and video_keys:
         raise ForkError(f"--engine ray writes frame data only for now; video features {video_keys}: use --engine "
                         "local", key="engine")
-    runner = make_engine(engine, ray_address, workers)
-    latent = None if config.space == "state" else _latent_observations(dataset, config, progress)  # {ep: [T, D]}
-    frames_of = stream.EpisodeInputs(dataset, roles, config, latent)
-    factory = (lambda: frames_of) if runner.name == "local" else stream.SourceSpec(repo_id, str(root), roles, config)
-    calibrate_on = stream.calibration_episodes(labels, lengths, miner)
-    scan = stream.scan(runner, factory, frames_of, episodes, keep=calibrate_on, progress=progress)
-    records = episode_records(labels, scan.first_states, sidecar)
-    if sidecar is not None:
-        _check_ground_truth(records, lengths, root / SIDECAR_PATH)
-    warnings += scan.warnings
-    where = labels.source if sidecar is None or labels.source != "sidecar" else root / SIDECAR_PATH
-    ep_pairs = pair_episodes(records, file=where, max_distance=config.max_pair_distance, mode=config.pairing)
-    if progress:
-        print(f"labels: {labels.source}; pairs: {len(ep_pairs.pairs)} by {ep_pairs.source}; {roles.describe()}",
-              file=sys.stderr)
-
-    usable, skipped = [], {}
-    for pid, s, f, dist in ep_pairs.pairs:
-        reason = _unusable(int(lengths[s]), int(lengths[f]), miner)
-        if reason is None:
-            usable.append((pid, s, f, dist))
-        elif config.on_bad_pair == "skip":
-            skipped[pid] = reason
-        else:
-            raise ForkError(f"pair {pid} (success episode {s}, failure episode {f}): {reason}; pass "
-                            "--on-bad-pair skip to list such pairs in the report instead", file=root, episode=f)
-    if not usable:
-        raise ForkError("no usable success/failure pair", file=root)
-    forks, report_forks, calibration = stream.mine_in_batches(usable, frames_of, miner,
-                                                              [scan.kept[e] for e in calibrate_on],
-                                                              progress=progress, engine=runner, factory=factory)
-
-    train = set(forks) if config.train_pairs is None else set(config.train_pairs) & set(forks)
-    unknown = set(config.train_pairs or ()) - {pid for pid, *_ in ep_pairs.pairs}
-    if unknown:
-        raise ForkError(f"train pair ids not in the dataset: {sorted(unknown)[:10]}", file=root)
-    held_out = {pid for pid, *_ in ep_pairs.pairs} - train
-    rule_pairs = [FailureFork(pid, s, f, int(lengths[s]), int(lengths[f]), forks[pid].keep_len)
-                  for pid, s, f, _ in usable if pid in train]
-    curation = apply_rule(config.rule, rule_pairs, seed=config.seed, min_prefix=miner.min_prefix).as_dict() \
-        if rule_pairs else {}
-    rows = truncation_rows(records, lengths, ep_pairs.pairs, {p: forks[p] for p in train}, curation, held_out,
-                           skipped, rule=config.rule, config_hash=miner.hash())
-    table = to_frame(rows)
-    summary = _summary(table, ep_pairs, skipped, miner, config, repo_id, root)
-    summary.update(labels=labels.as_report(), pairing_detail=ep_pairs.as_report(), roles=roles.as_report(),
-                   warnings=warnings, calibration=None if calibration is None else calibration.as_report(),
-                   code_revision=code_revision())
-    summary["curation_hash"] = curation_hash(summary, config, [(pid, s, f) for pid, s, f, _ in ep_pairs.pairs])
-    if table["multiplicity"].sum() == 0:
-        raise ForkError(f"rule {config.rule!r} keeps no episode", file=root)
-
-    plan = [(int(r.episode_index), int(r.keep_len), c) for r in table.itertuples() for c in range(int(r.multiplicity))]
-    out_episodes = [{"episode_index": k, "source_episode_index": ep, "keep_len": keep, "copy": c}
-                    for k, (ep, keep, c) in enumerate(plan)]
-
-    def frames():
-        for ep, keep, _ in plan:
-            yield stream.episode_frames(dataset, ep, keep, features, video_keys)
-
-    def videos(staging: Path):
-        from lerobot_fork.datasets.video_cut import write_kept_videos
-
-        return write_kept_videos(dataset, [(ep, keep) for ep, keep, _ in plan], staging, progress=progress)
-
-    def publish(staging: Path):
-        from lerobot_fork.curation.roles import write_roles_file
-
-        curation_record = {"rule": config.rule, "config_hash": miner.hash(), "curation_hash": summary["curation_hash"],
-                           "source_repo_id": repo_id, "lerobot_fork_version": __version__,
-                           "code_revision": summary["code_revision"]}
+    with make_engine(engine, ray_address, workers) as runner:  # a Ray engine's workers end with the block
+        latent = None if config.space == "state" else _latent_observations(dataset, config, progress)  # {ep: [T, D]}
+        frames_of = stream.EpisodeInputs(dataset, roles, config, latent)
+        factory = (lambda: frames_of) if runner.name == "local" else \
+            stream.SourceSpec(repo_id, str(root), roles, config)
+        scan = stream.scan(runner, factory, frames_of, episodes, flags=flags, progress=progress,
+                           max_distinct=MAX_DISCRETE_VALUES if roles.source["discrete_actions"] == PENDING else None)
+        roles = roles.with_discrete(scan.discrete or ())
+        labels = labels or episode_labels(dataset, **label_args, flags=scan.flags)
+        calibrate_on = stream.calibration_episodes(labels, lengths, miner)
+        records = episode_records(labels, scan.first_states, sidecar)
         if sidecar is not None:
-            out_records = [{**sidecar["episodes"][ep], **_labelled(records[ep]), "episode_index": k,
-                            "source_episode_index": ep, "keep_len": keep, "copy": c}
-                           for k, (ep, keep, c) in enumerate(plan)]
-            write_sidecar(staging, {**sidecar, "episodes": out_records, "curation": curation_record})
-        _write_json(staging / CURATION_PATH, {"format": CURATION_FORMAT, **curation_record,
-                                              "miner": miner.to_dict(), "curate_config": _config_record(config),
-                                              "calibration": summary["calibration"], "labels": labels.as_report(),
-                                              "pairing": ep_pairs.as_report(), "roles": roles.as_report(),
-                                              "warnings": warnings, "episodes": out_episodes})
-        write_roles_file(staging, quaternion_columns=roles.refs(roles.quaternion_starts, "state"),
-                         discrete_action_columns=roles.refs(roles.discrete_action_columns, "action"))
-        write_table(table, staging / "meta", TABLE_NAME)
-        if robomimic_rules:
-            from lerobot_fork.curation.robomimic_export import write_robomimic_copy
+            _check_ground_truth(records, lengths, root / SIDECAR_PATH)
+        warnings += scan.warnings
+        where = labels.source if sidecar is None or labels.source != "sidecar" else root / SIDECAR_PATH
+        ep_pairs = pair_episodes(records, file=where, max_distance=config.max_pair_distance, mode=config.pairing)
+        if progress:
+            print(f"labels: {labels.source}; pairs: {len(ep_pairs.pairs)} by {ep_pairs.source}; {roles.describe()}",
+                  file=sys.stderr)
 
-            curations = {r: _rule_curation(r, rule_pairs, records, lengths, ep_pairs.pairs, held_out, config.seed,
-                                           miner) for r in robomimic_rules}
-            write_robomimic_copy(Path(sidecar["source"]["file"]), staging / "robomimic" / "curated.hdf5", records,
-                                 lengths, curations)
-        if report:
-            from lerobot_fork.curation.report import write_report
+        usable, skipped = [], {}
+        for pid, s, f, dist in ep_pairs.pairs:
+            reason = _unusable(int(lengths[s]), int(lengths[f]), miner)
+            if reason is None:
+                usable.append((pid, s, f, dist))
+            elif config.on_bad_pair == "skip":
+                skipped[pid] = reason
+            else:
+                raise ForkError(f"pair {pid} (success episode {s}, failure episode {f}): {reason}; pass "
+                                "--on-bad-pair skip to list such pairs in the report instead", file=root, episode=f)
+        if not usable:
+            raise ForkError("no usable success/failure pair", file=root)
+        successes = [frames_of(e) for e in calibrate_on]  # what `auto` calibrates on (none for other detectors)
+        forks, report_forks, calibration = stream.mine_in_batches(usable, frames_of, miner, successes,
+                                                                  progress=progress, engine=runner, factory=factory,
+                                                                  roles=roles)
 
-            write_report(staging / "report", table, report_forks, summary, records)
+        train = set(forks) if config.train_pairs is None else set(config.train_pairs) & set(forks)
+        unknown = set(config.train_pairs or ()) - {pid for pid, *_ in ep_pairs.pairs}
+        if unknown:
+            raise ForkError(f"train pair ids not in the dataset: {sorted(unknown)[:10]}", file=root)
+        held_out = {pid for pid, *_ in ep_pairs.pairs} - train
+        rule_pairs = [FailureFork(pid, s, f, int(lengths[s]), int(lengths[f]), forks[pid].keep_len)
+                      for pid, s, f, _ in usable if pid in train]
+        curation = apply_rule(config.rule, rule_pairs, seed=config.seed, min_prefix=miner.min_prefix).as_dict() \
+            if rule_pairs else {}
+        rows = truncation_rows(records, lengths, ep_pairs.pairs, {p: forks[p] for p in train}, curation, held_out,
+                               skipped, rule=config.rule, config_hash=miner.hash())
+        table = to_frame(rows)
+        summary = _summary(table, ep_pairs, skipped, miner, config, repo_id, root)
+        summary.update(labels=labels.as_report(), pairing_detail=ep_pairs.as_report(), roles=roles.as_report(),
+                       warnings=warnings, calibration=None if calibration is None else calibration.as_report(),
+                       code_revision=code_revision())
+        summary["curation_hash"] = curation_hash(summary, config, [(pid, s, f) for pid, s, f, _ in ep_pairs.pairs])
+        if table["multiplicity"].sum() == 0:
+            raise ForkError(f"rule {config.rule!r} keeps no episode", file=root)
+
+        plan = [(int(r.episode_index), int(r.keep_len), c) for r in table.itertuples()
+                for c in range(int(r.multiplicity))]
+        out_episodes = [{"episode_index": k, "source_episode_index": ep, "keep_len": keep, "copy": c}
+                        for k, (ep, keep, c) in enumerate(plan)]
+
+        def frames():
+            for ep, keep, _ in plan:
+                yield stream.episode_frames(dataset, ep, keep, features, video_keys)
+
+        def videos(staging: Path):
+            from lerobot_fork.datasets.video_cut import write_kept_videos
+
+            return write_kept_videos(dataset, [(ep, keep) for ep, keep, _ in plan], staging, progress=progress)
+
+        def publish(staging: Path):
+            from lerobot_fork.curation.roles import write_roles_file
+
+            curation_record = {"rule": config.rule, "config_hash": miner.hash(),
+                               "curation_hash": summary["curation_hash"],
+                               "source_repo_id": repo_id, "lerobot_fork_version": __version__,
+                               "code_revision": summary["code_revision"]}
+            if sidecar is not None:
+                out_records = [{**sidecar["episodes"][ep], **_labelled(records[ep]), "episode_index": k,
+                                "source_episode_index": ep, "keep_len": keep, "copy": c}
+                               for k, (ep, keep, c) in enumerate(plan)]
+                write_sidecar(staging, {**sidecar, "episodes": out_records, "curation": curation_record})
+            _write_json(staging / CURATION_PATH, {"format": CURATION_FORMAT, **curation_record,
+                                                  "miner": miner.to_dict(), "curate_config": _config_record(config),
+                                                  "calibration": summary["calibration"], "labels": labels.as_report(),
+                                                  "pairing": ep_pairs.as_report(), "roles": roles.as_report(),
+                                                  "warnings": warnings, "episodes": out_episodes})
+            write_roles_file(staging, quaternion_columns=roles.refs(roles.quaternion_starts, "state"),
+                             discrete_action_columns=roles.refs(roles.discrete_action_columns, "action"))
+            write_table(table, staging / "meta", TABLE_NAME)
+            if robomimic_rules:
+                from lerobot_fork.curation.robomimic_export import write_robomimic_copy
+
+                curations = {r: _rule_curation(r, rule_pairs, records, lengths, ep_pairs.pairs, held_out, config.seed,
+                                               miner) for r in robomimic_rules}
+                write_robomimic_copy(Path(sidecar["source"]["file"]), staging / "robomimic" / "curated.hdf5", records,
+                                     lengths, curations)
+            if report:
+                from lerobot_fork.curation.report import write_report
+
+                write_report(staging / "report", table, report_forks, summary, records)
+            else:
+                write_table(table, staging / "report", "truncation")
+
+        if runner.name == "local":
+            write_lerobot_dataset(output_root, output_repo_id, dataset.meta.fps, features, _Sized(frames, len(plan)),
+                                  robot_type=dataset.meta.robot_type, overwrite=overwrite, before_publish=publish,
+                                  videos=videos if video_keys else None, progress=progress)
         else:
-            write_table(table, staging / "report", "truncation")
+            from lerobot_fork.datasets.lerobot_writer import staged_directory
 
-    if runner.name == "local":
-        write_lerobot_dataset(output_root, output_repo_id, dataset.meta.fps, features, _Sized(frames, len(plan)),
-                              robot_type=dataset.meta.robot_type, overwrite=overwrite, before_publish=publish,
-                              videos=videos if video_keys else None, progress=progress)
-    else:
-        from lerobot_fork.datasets.lerobot_writer import staged_directory
+            with staged_directory(output_root, overwrite=overwrite) as staging:
+                stream.write_parallel(runner, factory, dataset, staging, output_repo_id, features,
+                                      [(ep, keep) for ep, keep, _ in plan], robot_type=dataset.meta.robot_type,
+                                      progress=progress)
+                publish(staging)
 
-        with staged_directory(output_root, overwrite=overwrite) as staging:
-            stream.write_parallel(runner, factory, dataset, staging, output_repo_id, features,
-                                  [(ep, keep) for ep, keep, _ in plan], robot_type=dataset.meta.robot_type,
-                                  progress=progress)
-            publish(staging)
     if push_to_hub:
         from lerobot_fork.curation.publish import push_curated
 

@@ -1,12 +1,17 @@
-"""Where curate's per-episode and per-pair work runs: in this process (`local`), or on Ray Data (`ray`).
+"""Where curate's per-episode and per-pair work runs: in this process (`local`), or on a Ray cluster (`ray`).
 
 An engine maps a job over items and yields the results in item order. Each job is `fn(context, item)`; the
 context (the source's metadata and reader, the column roles, the config) is built once per worker by a
-picklable factory, so workers open the dataset themselves and nothing large travels with the items. On Ray
-the items go through `ray.data.from_items(...).map_batches(<callable class>, concurrency=workers)`: an actor
-pool whose actors each build the context once; Ray Data restarts an actor that dies and runs its items again
-(each job's output is written whole or not at all, so a rerun replaces it). The source must be reachable at
-the same path from every Ray node (one machine, or a shared file system).
+picklable factory, so workers open the dataset themselves and nothing large travels with the items.
+
+On Ray the workers are one pool of actors (`CurateWorker`, one CPU each) that lives across curate's passes:
+scan, mine and write depend on each other (pairing needs every first frame, the rules every fork), so they
+cannot be one streaming Ray Data pipeline, and a Ray Data map per pass starts a fresh actor pool each time,
+every actor importing lerobot and opening the source again (measured at 10k pairs: 125 s of 293 s outside
+the passes' work). The items are job descriptions (a range of episodes, a batch of pairs), not data blocks:
+each worker reads its episodes' row groups itself. An actor that dies is restarted by Ray (its context built
+again) and its job run again; each job's output is written whole or not at all, so a rerun replaces it. The
+source must be reachable at the same path from every Ray node (one machine, or a shared file system).
 """
 
 from __future__ import annotations
@@ -14,14 +19,23 @@ from __future__ import annotations
 import pickle
 from collections.abc import Callable, Iterable, Iterator
 
-import numpy as np
-
 from lerobot_fork.errors import ForkError
 
 ENGINES = ("local", "ray")
 
 
-class LocalEngine:
+class _Engine:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def close(self) -> None:
+        pass
+
+
+class LocalEngine(_Engine):
     name = "local"
     workers = 1
 
@@ -31,56 +45,60 @@ class LocalEngine:
             yield fn(context, item)
 
 
-class RayEngine:
-    """Ray Data on the cluster at `address` (None: a local one started here, or the one already
-    initialized); `workers` actors per map (None: the cluster's CPUs)."""
+class RayEngine(_Engine):
+    """The Ray cluster at `address` (None: a local one started here, or the one already initialized) with
+    `workers` actors (None: the cluster's CPUs), started on first use and kept until `close`."""
 
     name = "ray"
 
     def __init__(self, address: str | None = None, workers: int | None = None):
         try:
             import ray
-            import ray.data
         except ImportError as err:
-            raise ForkError("--engine ray needs Ray Data: pip install 'lerobot-fork[ray]' "
+            raise ForkError("--engine ray needs Ray: pip install 'lerobot-fork[ray]' "
                             f"(ray[data]>=2.57; {err})", key="engine") from None
         if not ray.is_initialized():
             ray.init(address=address, log_to_driver=False, include_dashboard=False,
                      **({} if address else {"num_cpus": workers}))
         cpus = int(ray.cluster_resources().get("CPU", 1))
         self.workers = max(1, min(int(workers or cpus), cpus))
+        self._actors, self._factory = [], None
 
     def imap(self, factory: Callable, fn: Callable, items: Iterable, *, desc: str = "") -> Iterator:
-        import ray.data
+        from ray.util import ActorPool
 
         items = list(items)
         if not items:
             return
-        context = ray.data.DataContext.get_current()
-        context.execution_options.preserve_order = True
-        rows = [{"k": k, "item": pickle.dumps(x)} for k, x in enumerate(items)]
-        ds = ray.data.from_items(rows, override_num_blocks=len(rows))
-        out = ds.map_batches(_Apply, fn_constructor_args=(factory, fn), batch_size=1, batch_format="numpy",
-                             concurrency=min(self.workers, len(rows)), num_cpus=1)
-        expected = 0
-        for row in out.iter_rows():
-            if int(row["k"]) != expected:
-                raise ForkError(f"Ray returned item {int(row['k'])} where {expected} was due ({desc})")
-            expected += 1
-            yield pickle.loads(row["result"])
-        if expected != len(rows):
-            raise ForkError(f"Ray returned {expected} of {len(rows)} results ({desc})")
+        pool = ActorPool(self._pool(factory))
+        yield from pool.map(lambda actor, item: actor.run.remote(fn, item), items)
+
+    def _pool(self, factory) -> list:
+        import ray
+
+        key = pickle.dumps(factory)
+        if key != self._factory:
+            self.close()
+            worker = ray.remote(num_cpus=1, max_restarts=-1, max_task_retries=-1)(CurateWorker)
+            self._actors, self._factory = [worker.remote(factory) for _ in range(self.workers)], key
+        return self._actors
+
+    def close(self) -> None:
+        import ray
+
+        for actor in self._actors:
+            ray.kill(actor, no_restart=True)
+        self._actors, self._factory = [], None
 
 
-class _Apply:
-    """The actor of a Ray map: builds the context once, then runs `fn` on each item of its batches."""
+class CurateWorker:
+    """A Ray actor: builds the context once (again after a restart), then runs jobs on it."""
 
-    def __init__(self, factory, fn):
-        self.context, self.fn = factory(), fn
+    def __init__(self, factory):
+        self.context = factory()
 
-    def __call__(self, batch: dict) -> dict:
-        results = [pickle.dumps(self.fn(self.context, pickle.loads(item))) for item in batch["item"]]
-        return {"k": np.asarray(batch["k"]), "result": np.array(results, dtype=object)}
+    def run(self, fn, item):
+        return fn(self.context, item)
 
 
 def make_engine(name: str, address: str | None = None, workers: int | None = None):

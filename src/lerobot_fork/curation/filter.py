@@ -34,6 +34,7 @@ import torch
 from lerobot.datasets.compute_stats import aggregate_stats, get_feature_stats
 from lerobot.datasets.sampler import EpisodeAwareSampler
 
+from lerobot_fork.datasets.episode_reader import episodes_column
 from lerobot_fork.errors import ForkError
 
 REQUIRED_COLUMNS = ("episode_index", "pair_id", "role", "tau_s", "tau_f", "keep_len", "multiplicity", "score_max",
@@ -221,8 +222,8 @@ class FilteredDataset(torch.utils.data.Dataset):
             raise ForkError(f"the table does not cover {len(absent)} episode(s) of the dataset: {absent[:20]}"
                             f"{' ...' if len(absent) > 20 else ''}; pass missing='keep' or missing='drop'",
                             file=self._table_name, key="episode_index")
-        ep_from = np.asarray(meta.episodes["dataset_from_index"], dtype=np.int64)
-        ep_to = np.asarray(meta.episodes["dataset_to_index"], dtype=np.int64)
+        ep_from = episodes_column(meta.episodes, "dataset_from_index", np.int64)
+        ep_to = episodes_column(meta.episodes, "dataset_to_index", np.int64)
         a2r = self._dataset.absolute_to_relative_idx
         episodes, starts, keeps, fulls, copies = [], [], [], [], []
         for ep in selected:

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from lerobot_fork.datasets.episode_reader import episodes_column
 from lerobot_fork.errors import ForkError
 
 SUCCESS_FEATURE = "next.success"  # what lerobot-eval writes per frame
@@ -47,11 +48,12 @@ class Labels:
                 "overridden": {k: [int(e) for e in v] for k, v in self.overridden.items()}}
 
 
-def episode_labels(dataset, *, labels_file=None, success_from: str | None = None, sidecar: dict | None = None
-                   ) -> Labels:
+def episode_labels(dataset, *, labels_file=None, success_from: str | None = None, sidecar: dict | None = None,
+                   flags: dict | None = None) -> Labels:
     """Labels for every episode of `dataset` (a LeRobotDataset) from the first source that exists (module doc).
     success_from: None (auto) | "labels" | "next.success" | "next.reward" | "reward>=X" | "episodes" |
-    "episodes:COL" | "sidecar"."""
+    "episodes:COL" | "sidecar". flags: {feature: {episode: float}} the frame-level features of `flag_features`
+    already summarized by a pass over the frames (curation.stream.scan); None: read here."""
     n = dataset.meta.total_episodes
     where = Path(dataset.root) / "meta" / "info.json"
     found: dict[str, tuple[dict, dict | None]] = {}  # name -> (success, pair ids)
@@ -63,7 +65,8 @@ def episode_labels(dataset, *, labels_file=None, success_from: str | None = None
     frame_sources = {"next.success": SUCCESS_FEATURE, "next.reward": REWARD_FEATURE}
     for name in AUTO_ORDER:
         if name in frame_sources and frame_sources[name] in dataset.meta.features:
-            found[_label(name, threshold)] = (_from_frames(dataset, frame_sources[name], threshold), None)
+            key = frame_sources[name]
+            found[_label(name, threshold)] = (_from_frames(dataset, key, threshold, (flags or {}).get(key)), None)
         elif name == "episodes" and column in _episode_columns(dataset):
             found[f"episodes:{column}"] = (_from_episodes(dataset, column), None)
         elif name == "sidecar" and sidecar is not None:
@@ -192,14 +195,24 @@ def _label(name: str, threshold) -> str:
     return name
 
 
-def _from_frames(dataset, key: str, threshold) -> dict:
-    """Per episode: any frame true (next.success) or the last reward's test (next.reward)."""
+def flag_features(dataset) -> list[str]:
+    """The frame-level outcome features `dataset` has (next.success, next.reward)."""
+    return [key for key in (SUCCESS_FEATURE, REWARD_FEATURE) if key in dataset.meta.features]
+
+
+def _from_frames(dataset, key: str, threshold, summary: dict | None = None) -> dict:
+    """Per episode: any frame true (next.success) or the last reward's test (next.reward). summary: {episode:
+    float} already taken from the frames (1.0 where any next.success frame is true; the last next.reward)."""
+    if summary is not None:
+        if key == SUCCESS_FEATURE:
+            return {e: bool(v != 0) for e, v in sorted(summary.items())}
+        return {e: bool(v >= threshold) if threshold is not None else bool(v > 0) for e, v in sorted(summary.items())}
     reader = getattr(dataset, "episode_reader", None)  # a SourceDataset: one episode's column at a time
     if reader is None:
         values = np.asarray(dataset.hf_dataset.select_columns([key]).with_format("numpy")[:][key], np.float64)
         values = values.reshape(len(values))  # [N]
-        starts = np.asarray(dataset.meta.episodes["dataset_from_index"], np.int64)
-        stops = np.asarray(dataset.meta.episodes["dataset_to_index"], np.int64)
+        starts = episodes_column(dataset.meta.episodes, "dataset_from_index", np.int64)
+        stops = episodes_column(dataset.meta.episodes, "dataset_to_index", np.int64)
         episodes = (values[a:b] for a, b in zip(starts, stops))
     else:
         episodes = (reader.columns(e, [key]).reshape(-1) for e in range(reader.total_episodes))

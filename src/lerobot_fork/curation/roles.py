@@ -21,7 +21,7 @@ from __future__ import annotations
 import json
 import os
 import re
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +31,7 @@ from lerobot_fork.errors import ForkError
 ROLES_FORMAT = "lerobot_fork.roles/1"
 ROLES_PATH = "meta/lerobot_fork_roles.json"
 MAX_DISCRETE_VALUES = 3  # an action column with at most this many distinct values is a command
+PENDING = "values, from the scan"  # source of discrete action columns a caller infers later (`with_discrete`)
 _QUAT_AXIS = re.compile(r"^(?P<prefix>(?:.*[._\-/ ])?)q(?P<axis>[xyzw])$")  # qx, eef.qw, ...
 
 
@@ -61,6 +62,13 @@ class ColumnRoles:
         owner = [(key, i) for key, dim in zip(keys, dims) for i in range(dim)]
         return [f"{owner[c][0]}:{owner[c][1]}" for c in columns]
 
+    def with_discrete(self, columns) -> ColumnRoles:
+        """These roles with the discrete action columns inferred from the values (those left PENDING)."""
+        if self.source.get("discrete_actions") != PENDING:
+            return self
+        return replace(self, discrete_action_columns=tuple(sorted(int(c) for c in columns)),
+                       source={**self.source, "discrete_actions": f"values (<= {MAX_DISCRETE_VALUES} distinct)"})
+
     def as_report(self) -> dict:
         d = asdict(self)
         d["position_columns"] = list(self.position_columns)
@@ -79,9 +87,11 @@ class ColumnRoles:
 
 def column_roles(dataset, *, state_keys=None, action_keys=None, quaternion_columns=None,
                  discrete_action_columns=None, action_values: np.ndarray | None = None,
-                 quaternion_source: str = "override") -> ColumnRoles:
+                 quaternion_source: str = "override", defer_discrete: bool = False) -> ColumnRoles:
     """Roles of `dataset` (module doc). action_values: the concatenated action columns of every frame [N, A], for
-    the discrete inference (read from the dataset when None)."""
+    the discrete inference (read from the dataset when None). defer_discrete: where the discrete action columns
+    would be inferred from the values, leave them PENDING for the caller's `with_discrete` (curate infers them
+    in its scan, which reads every episode anyway)."""
     from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
 
     features = dataset.meta.features
@@ -117,6 +127,8 @@ def column_roles(dataset, *, state_keys=None, action_keys=None, quaternion_colum
         discrete = _columns(stored["discrete_action_columns"], action_keys, features, Path(dataset.root) / ROLES_PATH,
                             missing_ok=True)
         source["discrete_actions"] = "roles file"
+    elif defer_discrete:
+        discrete, source["discrete_actions"] = [], PENDING
     else:
         if action_values is not None:
             discrete = infer_discrete_columns(action_values)

@@ -1,9 +1,11 @@
 """The streaming parts of `curate`: memory bounded by one batch of pairs, whatever the number of episodes.
 
 Three passes over the source, each reading one episode's rows at a time (`datasets.episode_reader`):
-    scan    every episode's mined columns once: the first frame (initial state, for pairing), the value checks
-            (NaN/inf is an error, implausible values a warning), and the successes the `auto` detector
-            calibrates on (at most `CALIBRATION_SUCCESSES`, spread evenly over the successes)
+    scan    every episode's rows once: the first frame (initial state, for pairing), the value checks (NaN/inf
+            is an error, implausible values a warning), the frame-level outcome flags (`next.success`,
+            `next.reward`) for the labels, and each action column's distinct values (at most a few) for the
+            discrete-column inference; then the successes the `auto` detector calibrates on (at most
+            `CALIBRATION_SUCCESSES`, spread evenly over the successes) are read again
     mine    the usable pairs in batches of `MINE_BATCH` with one calibration; per pair only the fork's scalars
             are kept (`ForkSummary`), and the full signals of the first `REPORT_PAIRS` pairs for the report
     write   each curated episode's kept frames, read and handed to the writer one at a time
@@ -19,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from lerobot_fork.core.forks import ForkSummary
+from lerobot_fork.errors import ForkError
 
 CALIBRATION_SUCCESSES = 1000  # the null of `auto`: this many successes at most (it compares each with its nearest)
 MINE_BATCH = 512  # pairs mined per call
@@ -31,14 +34,16 @@ REPORT_PAIRS = 1000  # pairs whose signals the report's curves choose from
 class Scan:
     first_states: dict  # {episode: [D] float64} first frame of the mined state columns
     warnings: list  # one line each
-    kept: dict  # {episode: (obs, act)} the episodes asked for (`keep`), as mined
+    flags: dict  # {feature: {episode: float}} next.success: 1.0 where any frame is true; next.reward: the last
+    discrete: list | None  # action columns with at most `max_distinct` values (None: not asked)
 
 
 @dataclass
 class ScanPart:
     first_states: dict
-    kept: dict
     checks: tuple  # (state Warnings, action Warnings)
+    flags: dict
+    distinct: dict | None  # {action column: its distinct values}, columns past the cap dropped
 
 
 @dataclass(frozen=True)
@@ -66,11 +71,9 @@ class EpisodeInputs:
         self._widths = [[int(np.prod(dataset.meta.features[k]["shape"])) for k in keys]
                         for keys in (roles.state_keys, roles.action_keys)]
 
-    def raw(self, ep: int, whole: bool = False) -> tuple[np.ndarray, np.ndarray]:
-        """(state [T, D], action [T, A]) float64 as stored. whole: decode every column of the episode's rows (the
-        scan does, so a damaged data file is named before anything is written)."""
-        keys = [*self.roles.state_keys, *self.roles.action_keys]
-        rows = self.reader.table(ep, None if whole else keys)
+    def raw(self, ep: int) -> tuple[np.ndarray, np.ndarray]:
+        """(state [T, D], action [T, A]) float64 as stored."""
+        rows = self.reader.table(ep, [*self.roles.state_keys, *self.roles.action_keys])
         return (self.reader.columns(ep, self.roles.state_keys, rows=rows),
                 self.reader.columns(ep, self.roles.action_keys, rows=rows))
 
@@ -87,19 +90,32 @@ class EpisodeInputs:
         state, act = self.raw(ep)
         return self.observations(ep, state), act
 
-    def scan_part(self, episodes, keep=()) -> ScanPart:
-        """Read `episodes`: first frames, value checks, and the mined inputs of those in `keep`."""
+    def scan_part(self, episodes, flags=(), max_distinct: int | None = None) -> ScanPart:
+        """Read `episodes`: first frames, value checks, the outcome `flags` features (Scan.flags) and, with
+        `max_distinct`, each action column's distinct values up to that many."""
+        from lerobot_fork.curation.labels import SUCCESS_FEATURE
         from lerobot_fork.datasets.plausibility import Warnings
 
-        keep, first, kept, checks = set(keep), {}, {}, (Warnings(), Warnings())
+        first, checks, found = {}, (Warnings(), Warnings()), {key: {} for key in flags}
+        distinct = None if max_distinct is None else {j: np.empty(0) for j in range(sum(self._widths[1]))}
         for ep in episodes:
-            state, act = self.raw(ep, whole=True)
+            rows = self.reader.table(ep)  # every column decoded: a damaged file is named here
+            state = self.reader.columns(ep, self.roles.state_keys, rows=rows)
+            act = self.reader.columns(ep, self.roles.action_keys, rows=rows)
             self._check(ep, state, self.roles.state_keys, self._widths[0], checks[0])
             self._check(ep, act, self.roles.action_keys, self._widths[1], checks[1])
             first[ep] = state[0].copy()  # not a view: it would keep the whole episode alive
-            if ep in keep:
-                kept[ep] = (self.observations(ep, state), act)
-        return ScanPart(first, kept, checks)
+            for key in flags:
+                values = self.reader.columns(ep, [key], rows=rows).reshape(-1)  # [T]
+                if not np.all(np.isfinite(values)):
+                    raise ForkError("holds NaN or inf", file=self.reader.path(ep), episode=ep, key=key)
+                found[key][ep] = float(np.any(values != 0)) if key == SUCCESS_FEATURE else float(values[-1])
+            if distinct is not None:
+                for j in list(distinct):
+                    distinct[j] = np.union1d(distinct[j], act[:, j])
+                    if len(distinct[j]) > max_distinct:
+                        del distinct[j]
+        return ScanPart(first, checks, found, distinct)
 
     def dtype_lines(self) -> tuple[list, list]:
         """Warnings for mined features stored in a narrow dtype: (state lines, action lines)."""
@@ -117,8 +133,6 @@ class EpisodeInputs:
         return tuple(out)
 
     def _check(self, ep, values, keys, widths, found):
-        from lerobot_fork.errors import ForkError
-
         where = Path(self.dataset.root) / "data"
         start = 0
         for key, width in zip(keys, widths):
@@ -131,30 +145,36 @@ class EpisodeInputs:
 
 
 def _scan_job(inputs: EpisodeInputs, item) -> ScanPart:
-    episodes, keep = item
-    return inputs.scan_part(episodes, keep)
+    episodes, flags, max_distinct = item
+    return inputs.scan_part(episodes, flags, max_distinct)
 
 
-def scan(engine, factory, inputs: EpisodeInputs, episodes, keep=(), *, part: int | None = None,
-         progress: bool = True) -> Scan:
-    """Every episode read once (module doc), in parts of `part` episodes (None: SCAN_PART) on `engine`."""
+def scan(engine, factory, inputs: EpisodeInputs, episodes, *, flags=(), max_distinct: int | None = None,
+         part: int | None = None, progress: bool = True) -> Scan:
+    """Every episode read once (module doc), in parts of `part` episodes (None: SCAN_PART) on `engine`; `flags`:
+    the outcome features to summarize, `max_distinct`: find the action columns with at most that many values."""
     from tqdm import tqdm
 
     from lerobot_fork.curation.engines import chunks
 
-    episodes, keep = list(episodes), set(keep)
-    items = [(episodes[r.start:r.stop], sorted(keep.intersection(episodes[r.start:r.stop])))
+    episodes, flags = list(episodes), tuple(flags)
+    items = [(episodes[r.start:r.stop], flags, max_distinct)
              for r in chunks(len(episodes), SCAN_PART if part is None else part)]
-    first, kept, checks = {}, {}, None
+    first, checks, found = {}, None, {key: {} for key in flags}
+    distinct = None if max_distinct is None else {j: np.empty(0) for j in range(sum(inputs._widths[1]))}
     with tqdm(total=len(episodes), desc="scan", unit="episode", disable=not progress) as bar:
-        for result, (eps, _) in zip(engine.imap(factory, _scan_job, items, desc="scan"), items):
+        for result, (eps, *_) in zip(engine.imap(factory, _scan_job, items, desc="scan"), items):
             first.update(result.first_states)
-            kept.update(result.kept)
+            for key in flags:
+                found[key].update(result.flags[key])
             checks = result.checks if checks is None else tuple(a.merge(b) for a, b in zip(checks, result.checks))
+            if distinct is not None:
+                distinct = {j: np.union1d(v, result.distinct[j]) for j, v in distinct.items() if j in result.distinct}
+                distinct = {j: v for j, v in distinct.items() if len(v) <= max_distinct}
             bar.update(len(eps))
     dtype = inputs.dtype_lines()
     lines = dtype[0] + (checks[0].lines() if checks else []) + dtype[1] + (checks[1].lines() if checks else [])
-    return Scan(first, lines, kept)
+    return Scan(first, lines, found, None if distinct is None else sorted(distinct))
 
 
 def calibration_episodes(labels, lengths, miner, limit: int | None = None) -> list[int]:
@@ -171,25 +191,26 @@ def calibration_episodes(labels, lengths, miner, limit: int | None = None) -> li
 
 
 def _mine_job(inputs: EpisodeInputs, item):
-    """Mine one batch of pairs: (calibration, [(pair_id, ForkSummary)], {pair_id: PairFork} of `report_ids`)."""
+    """Mine one batch of pairs: (calibration, [(pair_id, ForkSummary)], {pair_id: PairFork} of `report_ids`).
+    The action roles travel with the item (the scan may have inferred the discrete columns after the workers
+    were started)."""
     from lerobot_fork.core.detectors import mine
 
-    part, miner, successes, calibration, report_ids = item
+    part, miner, successes, calibration, report_ids, (continuous, discrete) = item
     pairs = [(*inputs(s), *inputs(f)) for _, s, f, _ in part]
-    roles = inputs.roles
-    found = mine(pairs, miner, [pid for pid, *_ in part], continuous_actions=roles.continuous_action_columns,
-                 discrete_actions=roles.discrete_action_columns, successes=successes, calibration=calibration)
+    found = mine(pairs, miner, [pid for pid, *_ in part], continuous_actions=continuous,
+                 discrete_actions=discrete, successes=successes, calibration=calibration)
     summaries = [(pid, ForkSummary.of(found[k])) for k, (pid, *_) in enumerate(part)]
     report = {pid: found[k].copy() for k, (pid, *_) in enumerate(part) if pid in report_ids}
     return found.calibration, summaries, report
 
 
 def mine_in_batches(usable, inputs: EpisodeInputs, miner, successes, *, batch: int | None = None,
-                    report_pairs: int | None = None, progress: bool = True, engine=None, factory=None):
+                    report_pairs: int | None = None, progress: bool = True, engine=None, factory=None, roles=None):
     """Mine `usable` [(pair_id, success ep, failure ep, distance)] in batches with one calibration: the first
     batch here (it learns the calibration on `successes` [(obs, act)] when the detector calibrates), the rest on
     `engine` (None: here too). Returns ({pair_id: ForkSummary}, {pair_id: PairFork} of the first
-    `report_pairs` pairs, the calibration or None). The column roles are `inputs.roles`."""
+    `report_pairs` pairs, the calibration or None). The action roles are `roles`' (None: `inputs.roles`)."""
     from tqdm import tqdm
 
     from lerobot_fork.curation.engines import LocalEngine
@@ -200,14 +221,17 @@ def mine_in_batches(usable, inputs: EpisodeInputs, miner, successes, *, batch: i
     where = getattr(getattr(inputs, "reader", None), "file_of", None)  # pairs grouped by data file: few open
     order = sorted(usable, key=lambda p: (where(p[1]), where(p[2]), p[0])) if where else list(usable)
     parts = [order[a:a + batch] for a in range(0, len(order), batch)]
+    roles = inputs.roles if roles is None else roles
+    actions = (roles.continuous_action_columns, roles.discrete_action_columns)
     forks, report = {}, {}
     with tqdm(total=len(usable), desc="mine", unit="pair", disable=not progress) as bar:
-        calibration, summaries, found = _mine_job(inputs, (parts[0], miner, successes, None, report_ids))
+        calibration, summaries, found = _mine_job(inputs, (parts[0], miner, successes, None, report_ids, actions))
         forks.update(summaries)
         report.update(found)
         bar.update(len(parts[0]))
         engine, factory = (LocalEngine(), lambda: inputs) if engine is None else (engine, factory)
-        items = [(part, miner, None, calibration, report_ids & {pid for pid, *_ in part}) for part in parts[1:]]
+        items = [(part, miner, None, calibration, report_ids & {pid for pid, *_ in part}, actions)
+                 for part in parts[1:]]
         for (_, summaries, found), part in zip(engine.imap(factory, _mine_job, items, desc="mine"), parts[1:]):
             forks.update(summaries)
             report.update(found)
@@ -231,10 +255,11 @@ def write_parallel(engine, factory, dataset, staging: Path, repo_id: str, featur
     of `part` episodes on `engine` (datasets.parallel_writer)."""
     from tqdm import tqdm
 
+    from lerobot_fork.datasets.episode_reader import episodes_column
     from lerobot_fork.datasets.parallel_writer import finish, prepare
 
     part = WRITE_PART if part is None else part
-    tasks_of = dataset.meta.episodes["tasks"]
+    tasks_of = episodes_column(dataset.meta.episodes, "tasks")
     meta, layout = prepare(staging, repo_id, dataset.meta.fps, features,
                            [tasks_of[ep][0] for ep, _ in plan], robot_type=robot_type)
     items, first_index = [], 0

@@ -71,14 +71,17 @@ class _Columns:
     episode bounds, for batched windows."""
 
     def __init__(self, dataset, reader):
+        import numpy as np
         import torch
+
+        from lerobot_fork.datasets.episode_reader import episodes_column
 
         hf, meta = reader.hf_dataset, dataset.meta
         self.hf = hf
         self.columns = {key: _as_lerobot_tensor(values) for key, values in hf.with_format("numpy")[:].items()}
         episodes = meta.episodes
-        self.ep_from = torch.as_tensor(episodes["dataset_from_index"], dtype=torch.long)  # [E]
-        self.ep_to = torch.as_tensor(episodes["dataset_to_index"], dtype=torch.long)  # [E]
+        self.ep_from = torch.as_tensor(episodes_column(episodes, "dataset_from_index", np.int64))  # [E]
+        self.ep_to = torch.as_tensor(episodes_column(episodes, "dataset_to_index", np.int64))  # [E]
         self.tasks = list(meta.tasks.index)  # row i of meta.tasks is task index i (lerobot: tasks.iloc[i].name)
         self.to_relative = None
         if reader._absolute_to_relative_idx is not None:

@@ -30,11 +30,11 @@ class EpisodeReader:
 
         self.root = Path(root)
         self.meta = meta if meta is not None else LeRobotDatasetMetadata("local/source", root=self.root)
-        episodes = self.meta.episodes.with_format("numpy")
-        self._from = np.asarray(episodes["dataset_from_index"], np.int64)  # [E]
-        self._to = np.asarray(episodes["dataset_to_index"], np.int64)  # [E]
-        chunk = np.asarray(episodes["data/chunk_index"], np.int64)
-        file = np.asarray(episodes["data/file_index"], np.int64)
+        episodes = self.meta.episodes
+        self._from = episodes_column(episodes, "dataset_from_index", np.int64)  # [E]
+        self._to = episodes_column(episodes, "dataset_to_index", np.int64)  # [E]
+        chunk = episodes_column(episodes, "data/chunk_index", np.int64)
+        file = episodes_column(episodes, "data/file_index", np.int64)
         self._file_of = list(zip(chunk.tolist(), file.tolist()))  # [E] (chunk, file)
         self._file_start: dict = {}  # (chunk, file) -> global index of its first row
         for ep, key in enumerate(self._file_of):
@@ -108,6 +108,21 @@ class EpisodeReader:
         while len(self._open) > self._max_open:
             self._open.popitem(last=False)
         return self._open[key]
+
+
+def episodes_column(episodes, name: str, dtype=None):
+    """One column of lerobot's `meta.episodes` (a `datasets.Dataset`): scalars as a numpy array, lists (tasks) as
+    a Python list. Read through its Arrow table: `np.asarray(episodes[name])` iterates a `datasets` Column row
+    by row (3 s per column at 20,000 episodes)."""
+    table = getattr(episodes, "data", None)
+    if table is None or getattr(episodes, "_indices", None) is not None:  # not a plain Dataset: its own indexing
+        values = episodes[name]
+        return list(values) if dtype is None else np.asarray(values, dtype)
+    column = table.column(name)
+    if pa.types.is_list(column.type) or pa.types.is_large_list(column.type):
+        return column.to_pylist()
+    out = column.to_numpy()
+    return out if dtype is None else out.astype(dtype, copy=False)
 
 
 def column_array(column: pa.ChunkedArray, dtype=None) -> np.ndarray:

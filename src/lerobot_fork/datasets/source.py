@@ -212,6 +212,8 @@ def _metadata_class():
 
     class EpisodesWithoutStats(LeRobotDatasetMetadata):
         def _load_metadata(self):
+            import hashlib
+
             import datasets
             import pyarrow as pa
             import pyarrow.parquet as pq
@@ -227,11 +229,15 @@ def _metadata_class():
                 paths = sorted((Path(self.root) / EPISODES_DIR).glob("*/*.parquet"))
                 if not paths:
                     raise FileNotFoundError(Path(self.root) / EPISODES_DIR)
-                tables = []
+                tables, stamp = [], hashlib.sha256()
                 for path in paths:
                     names = [n for n in pq.read_schema(path).names if not n.startswith("stats/")]
                     tables.append(pq.read_table(path, columns=names))
-                self.episodes = datasets.Dataset(pa.concat_tables(tables, promote_options="default"))
+                    stat = path.stat()
+                    stamp.update(f"{path}:{stat.st_size}:{stat.st_mtime_ns};".encode())
+                # a fingerprint of the files: without one `datasets` dill-hashes the whole table (15 s at 20k episodes)
+                self.episodes = datasets.Dataset(pa.concat_tables(tables, promote_options="default"),
+                                                 fingerprint=stamp.hexdigest()[:16])
             self.stats = load_stats(self.root)
 
     return EpisodesWithoutStats
