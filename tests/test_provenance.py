@@ -2,7 +2,7 @@ import json
 import subprocess
 import sys
 
-from lerobot_fork.provenance import code_revision, environment, source_sha256
+from lerobot_fork.provenance import code_changed, code_revision, environment, source_sha256
 
 
 def test_code_revision_names_the_checkout_and_the_source():
@@ -12,6 +12,28 @@ def test_code_revision_names_the_checkout_and_the_source():
     head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True)
     if head.returncode == 0:  # tests run from a checkout: the commit is the checkout's
         assert rev["git_commit"] == head.stdout.strip() and isinstance(rev["dirty"], bool)
+
+
+def test_a_changed_results_file_is_not_a_change_of_code(tmp_path):
+    def git(*args):
+        subprocess.run(["git", "-C", str(tmp_path), *args], check=True, capture_output=True)
+
+    for rel in ("src/pkg/a.py", "benchmarks/results/b.jsonl", "recipes/r/results/x/run.json", "README.md"):
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / rel).write_text("1\n")
+    git("init", "-q")
+    git("add", "-A")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "x")
+    assert code_changed(tmp_path) is False
+    (tmp_path / "benchmarks/results/b.jsonl").write_text("1\n2\n")  # a record appended
+    (tmp_path / "recipes/r/results/x/new.json").write_text("{}")  # a new record
+    (tmp_path / "README.md").write_text("2\n")  # not a code path
+    assert code_changed(tmp_path) is False
+    (tmp_path / "recipes/r/sweep.py").write_text("")  # new code
+    assert code_changed(tmp_path) is True
+    (tmp_path / "recipes/r/sweep.py").unlink()
+    (tmp_path / "src/pkg/a.py").write_text("2\n")
+    assert code_changed(tmp_path) is True
 
 
 def test_evaluate_forks_writes_a_record_of_what_made_its_tables(tmp_path):

@@ -1,8 +1,8 @@
 """Which code made a result: recorded beside every generated file and run record.
 
 `code_revision()` gives the git commit of the checkout the package is imported from, with a dirty flag (any
-tracked or untracked file changed under the code paths: src, recipes, scripts, benchmarks, pyproject.toml), and always the package version and a sha256 over the
-package's own source files, so an install outside a checkout (a wheel) is identified too."""
+tracked or untracked file changed under the code paths: src, recipes, scripts, benchmarks, pyproject.toml, except
+their results and data folders), and always the package version and a sha256 over the package's own source files, so an install outside a checkout (a wheel) is identified too."""
 
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ from pathlib import Path
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 CODE_PATHS = ("src", "recipes", "scripts", "benchmarks", "pyproject.toml")  # a change here makes a result "dirty"
+RESULT_PATHS = ("benchmarks/results", "recipes/*/results", "recipes/*/data")  # records and data, not code
 
 
 @functools.lru_cache(maxsize=1)
@@ -24,9 +25,9 @@ def source_sha256() -> str:
     return digest.hexdigest()
 
 
-def _git(*args) -> str | None:
+def _git(*args, where: Path = PACKAGE_DIR) -> str | None:
     try:
-        out = subprocess.run(["git", "-C", str(PACKAGE_DIR), *args], capture_output=True, text=True, timeout=10,
+        out = subprocess.run(["git", "-C", str(where), *args], capture_output=True, text=True, timeout=10,
                              check=False)
     except (OSError, subprocess.TimeoutExpired):
         return None
@@ -38,13 +39,17 @@ def code_revision() -> dict:
     from lerobot_fork import __version__
 
     commit = _git("rev-parse", "HEAD")
-    dirty = None
-    if commit is not None:
-        root = PACKAGE_DIR.parents[1]
-        code = [str(root / p) for p in CODE_PATHS if (root / p).exists()]
-        status = _git("status", "--porcelain", "--untracked-files=normal", "--", *code)
-        dirty = bool(status) if status is not None else None
+    dirty = None if commit is None else code_changed(PACKAGE_DIR.parents[1])
     return {"git_commit": commit, "dirty": dirty, "package_version": __version__, "source_sha256": source_sha256()}
+
+
+def code_changed(root: Path) -> bool | None:
+    """Whether the checkout at `root` has a changed or untracked file under CODE_PATHS, results and data
+    folders (RESULT_PATHS) aside: a record appended to a results file is not a change of code. None: no git."""
+    code = [p for p in CODE_PATHS if (Path(root) / p).exists()]
+    skip = [f":(glob,exclude){p}/**" for p in RESULT_PATHS]
+    status = _git("status", "--porcelain", "--untracked-files=normal", "--", *code, *skip, where=Path(root))
+    return bool(status) if status is not None else None
 
 
 ENVIRONMENT_PACKAGES = ("numpy", "scipy", "numba", "torch", "mujoco", "robosuite", "lerobot", "h5py")
