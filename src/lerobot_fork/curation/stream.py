@@ -256,7 +256,7 @@ def write_parallel(engine, factory, dataset, staging: Path, repo_id: str, featur
     from tqdm import tqdm
 
     from lerobot_fork.datasets.episode_reader import episodes_column
-    from lerobot_fork.datasets.parallel_writer import finish, prepare
+    from lerobot_fork.datasets.parallel_writer import Finisher, prepare
 
     part = WRITE_PART if part is None else part
     tasks_of = episodes_column(dataset.meta.episodes, "tasks")
@@ -266,12 +266,12 @@ def write_parallel(engine, factory, dataset, staging: Path, repo_id: str, featur
     for k, a in enumerate(range(0, len(plan), part)):
         items.append((str(staging), layout, k, plan[a:a + part], a, first_index))
         first_index += sum(keep for _, keep in plan[a:a + part])
-    rows = []
+    finisher = Finisher(staging, meta)
     with tqdm(total=len(plan), desc="write", unit="episode", disable=not progress) as bar:
-        for result in engine.imap(factory, _write_job, items, desc="write"):
-            rows.extend(result)
+        for result in engine.imap(factory, _write_job, items, desc="write"):  # in part order
+            finisher.add(result)
             bar.update(len(result))
-    finish(staging, meta, rows)
+    finisher.close()
 
 
 def episode_frames(dataset, ep: int, keep: int, features: dict, video_keys=()) -> dict:

@@ -4,7 +4,7 @@
 each goes to, so no episode can be written before the one ahead of it. Here part k holds a contiguous run of
 output episodes whose global episode and frame indices the caller knows beforehand (from the kept lengths);
 each part writes its own data file (chunk k // chunks_size, file k % chunks_size) under a temporary name and
-renames it when complete, so a part that runs again (a retried task) replaces its file whole. `finish` then
+renames it when complete, so a part that runs again (a retried task) replaces its file whole. `Finisher` then
 writes meta/episodes, info.json and stats.json with lerobot's functions, folding the per-episode stats in
 episode order as the sequential writer does: every frame and stats.json equal the sequential writer's, only
 the split into data files differs.
@@ -98,22 +98,34 @@ def write_part(staging: Path, layout: Layout, part: int, episodes: Iterable[Epis
     return rows
 
 
-def finish(staging: Path, meta, rows: list[dict]) -> None:
-    """meta/episodes, info.json and stats.json of the episodes the parts wrote (`rows`, every part's, any order)."""
-    rows = sorted(rows, key=lambda r: r["episode_index"])
-    if not rows or [r["episode_index"] for r in rows] != list(range(len(rows))):
-        raise ForkError("the parts do not hold episodes 0..N-1 exactly once", file=staging)
-    episode_meta, dataset_stats, stats = _EpisodeMetaFiles(staging, meta), None, None
-    try:
+class Finisher:
+    """meta/episodes, info.json and stats.json of the episodes the parts wrote, taken part by part in episode
+    order (`add`, as the parts' results arrive, so the driver folds stats while the workers still write), then
+    written by `close`."""
+
+    def __init__(self, staging: Path, meta):
+        self.staging, self.meta = Path(staging), meta
+        self._episodes = _EpisodeMetaFiles(self.staging, meta)
+        self._stats, self._example, self._next, self._frames = None, None, 0, 0
+
+    def add(self, rows: list[dict]) -> None:
         for row in rows:
-            stats = row["stats"]
-            episode_meta.append({k: v for k, v in row.items() if k != "stats"} | flatten_dict({"stats": stats}))
-            dataset_stats = stats if dataset_stats is None else aggregate_stats([dataset_stats, stats])
-    finally:
-        episode_meta.close()
-    meta.info.total_episodes = episode_meta.total_episodes
-    meta.info.total_frames = int(rows[-1]["dataset_to_index"])
-    meta.info.total_tasks = len(meta.tasks)
-    meta.info.splits = {"train": f"0:{meta.info.total_episodes}"}
-    write_info(meta.info, staging)
-    write_stats(_ordered_stats(dataset_stats, meta.features, stats), staging)
+            if row["episode_index"] != self._next:
+                raise ForkError(f"the parts do not hold episodes 0..N-1 in order: episode {row['episode_index']} "
+                                f"where {self._next} was due", file=self.staging)
+            stats = self._example = row["stats"]
+            self._episodes.append({k: v for k, v in row.items() if k != "stats"} | flatten_dict({"stats": stats}))
+            self._stats = stats if self._stats is None else aggregate_stats([self._stats, stats])
+            self._next += 1
+            self._frames = int(row["dataset_to_index"])
+
+    def close(self) -> None:
+        self._episodes.close()
+        if not self._next:
+            raise ForkError("the parts wrote no episode", file=self.staging)
+        info = self.meta.info
+        info.total_episodes, info.total_frames = self._episodes.total_episodes, self._frames
+        info.total_tasks = len(self.meta.tasks)
+        info.splits = {"train": f"0:{info.total_episodes}"}
+        write_info(info, self.staging)
+        write_stats(_ordered_stats(self._stats, self.meta.features, self._example), self.staging)
