@@ -101,3 +101,26 @@ def test_bad_labels_file(tmp_path, rows, match):
     with pytest.raises(ForkError, match=match) as err:
         read_labels_file(path, 6)
     assert str(path) in str(err.value)
+
+
+@pytest.mark.parametrize("kind", ["next.success", "next.reward"])
+def test_labels_from_the_scan_equal_labels_read_from_the_frames(plain, kind):
+    """curate takes the frame-level flags from its scan; they must label as a direct read does."""
+    from lerobot_fork.curation import stream
+    from lerobot_fork.curation.curate import CurateConfig
+    from lerobot_fork.curation.engines import LocalEngine
+    from lerobot_fork.curation.labels import flag_features
+    from lerobot_fork.curation.roles import column_roles
+    from lerobot_fork.datasets.source import open_source_metadata
+
+    root, _ = plain[kind]
+    source = open_source_metadata("local/plain", root, progress=False)
+    inputs = stream.EpisodeInputs(source, column_roles(source), CurateConfig())
+    flags = flag_features(source)
+    assert kind in flags
+    scan = stream.scan(LocalEngine(), lambda: inputs, inputs, range(source.meta.total_episodes), flags=flags,
+                       part=2, progress=False)
+    for success_from in (None, kind, *(["reward>=1.5", "reward>=1"] if kind == "next.reward" else [])):
+        direct = episode_labels(source, success_from=success_from)
+        scanned = episode_labels(source, success_from=success_from, flags=scan.flags)
+        assert scanned == direct, success_from

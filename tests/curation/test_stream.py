@@ -121,3 +121,22 @@ def test_the_scan_keeps_first_frames_not_whole_episodes(synthetic):
     assert len(scan.first_states) == source.meta.total_episodes
     assert all(v.base is None and v.shape == (6,) for v in scan.first_states.values())
     assert not [c for c in source.meta.episodes.column_names if c.startswith("stats/")]
+
+
+def test_the_scan_infers_the_discrete_columns_as_the_roles_do(tmp_path):
+    """Discrete action columns found by the scan (in parts, merged) equal column_roles' own inference."""
+    from lerobot_fork.curation.engines import LocalEngine
+    from lerobot_fork.curation.roles import MAX_DISCRETE_VALUES, PENDING, column_roles
+    from lerobot_fork.datasets.source import open_source_metadata
+    from lerobot_fork.testing import write_plain_lerobot_dataset
+
+    write_plain_lerobot_dataset(tmp_path / "p", pairs=4, seed=2, labels="next.success")
+    source = open_source_metadata("local/plain", tmp_path / "p", progress=False)
+    direct = column_roles(source)
+    deferred = column_roles(source, defer_discrete=True)
+    assert deferred.source["discrete_actions"] == PENDING and deferred.discrete_action_columns == ()
+    inputs = stream.EpisodeInputs(source, deferred, CurateConfig())
+    scan = stream.scan(LocalEngine(), lambda: inputs, inputs, range(source.meta.total_episodes),
+                       max_distinct=MAX_DISCRETE_VALUES, part=3, progress=False)
+    assert deferred.with_discrete(scan.discrete) == direct
+    assert direct.discrete_action_columns  # the plain dataset has a gripper command: the check can fail
