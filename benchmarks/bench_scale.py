@@ -208,6 +208,18 @@ def table(records: list[dict]) -> str:
         vs_copy = f"{r['wall_s'] / copy['wall_s']:.2f}" if copy and engine != "copy" else ""
         lines.append(f"| {pairs} | {engine} | {r['frames_in']} | {r['wall_s']:.1f} | {r['peak_mb']:.0f} | {vs_local} | "
                      f"{vs_copy} | {r.get('load_before', '')} | {_revision(r['code_revision'])} |")
+    slopes = []
+    for engine in sorted({e for _, e in latest}):
+        runs = sorted((p, r) for (p, e), r in latest.items() if e == engine)
+        (p0, r0), (p1, r1) = runs[0], runs[-1]
+        if p1 > p0 and _revision(r0["code_revision"]) == _revision(r1["code_revision"]):
+            slopes.append(f"| {engine} | {p0} -> {p1} | {(r1['peak_mb'] - r0['peak_mb']) / (p1 - p0) * 1000:.0f} | "
+                          f"{r1['wall_s'] / r0['wall_s'] / (p1 / p0):.2f} |")
+    if slopes:
+        lines += ["", ("Growth between the smallest and the largest size of the same code revision: peak MB per 1,000 "
+                       "more pairs, and wall time per pair at the largest size relative to the smallest."), "",
+                  "| engine | pairs | peak MB per 1k pairs | wall per pair, large / small |", "|---|---|---|---|",
+                  *slopes]
     return "\n".join(lines)
 
 
