@@ -121,8 +121,8 @@ def episodes_column(episodes, name: str, dtype=None):
     column = table.column(name)
     if pa.types.is_list(column.type) or pa.types.is_large_list(column.type):
         return column.to_pylist()
-    out = column.to_numpy()
-    return out if dtype is None else out.astype(dtype, copy=False)
+    out = column.to_numpy()  # read-only (Arrow's buffer)
+    return out.copy() if dtype is None else out.astype(dtype)  # a writable copy: torch warns on read-only arrays
 
 
 def column_array(column: pa.ChunkedArray, dtype=None) -> np.ndarray:
