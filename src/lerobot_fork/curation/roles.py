@@ -195,11 +195,15 @@ def discrete_columns_of(chunks, width: int, max_values: int = MAX_DISCRETE_VALUE
     column's distinct values (dropped once there are more than `max_values`)."""
     seen: dict[int, np.ndarray] = {j: np.empty(0) for j in range(width)}
     for values in chunks:
-        for j in list(seen):
-            seen[j] = np.union1d(seen[j], values[:, j])
-            if len(seen[j]) > max_values:
-                del seen[j]
+        seen = merge_distinct(seen, {j: values[:, j] for j in seen}, max_values)
     return sorted(seen)
+
+
+def merge_distinct(seen: dict, more: dict, max_values: int = MAX_DISCRETE_VALUES) -> dict:
+    """{column: distinct values} of `seen` joined with `more`'s values of the same columns; a column missing from
+    either, or with more than `max_values` values, is dropped (it is not discrete)."""
+    joined = {j: np.union1d(v, more[j]) for j, v in seen.items() if j in more}
+    return {j: v for j, v in joined.items() if len(v) <= max_values}
 
 
 def read_roles_file(root) -> dict | None:

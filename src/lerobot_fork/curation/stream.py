@@ -94,6 +94,7 @@ class EpisodeInputs:
         """Read `episodes`: first frames, value checks, the outcome `flags` features (Scan.flags) and, with
         `max_distinct`, each action column's distinct values up to that many."""
         from lerobot_fork.curation.labels import SUCCESS_FEATURE
+        from lerobot_fork.curation.roles import merge_distinct
         from lerobot_fork.datasets.plausibility import Warnings
 
         first, checks, found = {}, (Warnings(), Warnings()), {key: {} for key in flags}
@@ -111,10 +112,7 @@ class EpisodeInputs:
                     raise ForkError("holds NaN or inf", file=self.reader.path(ep), episode=ep, key=key)
                 found[key][ep] = float(np.any(values != 0)) if key == SUCCESS_FEATURE else float(values[-1])
             if distinct is not None:
-                for j in list(distinct):
-                    distinct[j] = np.union1d(distinct[j], act[:, j])
-                    if len(distinct[j]) > max_distinct:
-                        del distinct[j]
+                distinct = merge_distinct(distinct, {j: act[:, j] for j in distinct}, max_distinct)
         return ScanPart(first, checks, found, distinct)
 
     def dtype_lines(self) -> tuple[list, list]:
@@ -156,6 +154,7 @@ def scan(engine, factory, inputs: EpisodeInputs, episodes, *, flags=(), max_dist
     from tqdm import tqdm
 
     from lerobot_fork.curation.engines import chunks
+    from lerobot_fork.curation.roles import merge_distinct
 
     episodes, flags = list(episodes), tuple(flags)
     items = [(episodes[r.start:r.stop], flags, max_distinct)
@@ -169,8 +168,7 @@ def scan(engine, factory, inputs: EpisodeInputs, episodes, *, flags=(), max_dist
                 found[key].update(result.flags[key])
             checks = result.checks if checks is None else tuple(a.merge(b) for a, b in zip(checks, result.checks))
             if distinct is not None:
-                distinct = {j: np.union1d(v, result.distinct[j]) for j, v in distinct.items() if j in result.distinct}
-                distinct = {j: v for j, v in distinct.items() if len(v) <= max_distinct}
+                distinct = merge_distinct(distinct, result.distinct, max_distinct)
             bar.update(len(eps))
     dtype = inputs.dtype_lines()
     lines = dtype[0] + (checks[0].lines() if checks else []) + dtype[1] + (checks[1].lines() if checks else [])
