@@ -13,9 +13,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 
-def _save(fig, path: Path):
+def _save(fig, path: Path, rect=(0, 0, 1, 1)):
     tmp = Path(path).with_name(f".{Path(path).stem}.partial.png")
-    fig.tight_layout()
+    fig.tight_layout(rect=rect)
     fig.savefig(tmp, dpi=110)
     plt.close(fig)
     os.replace(tmp, path)
@@ -63,3 +63,62 @@ def plot_learning_curve(curves, path: Path):
     ax.set_ylim(0, 1.05)
     ax.legend(fontsize=7, frameon=False)
     _save(fig, path)
+
+
+def plot_failure_kinds(episodes, path: Path):
+    """Stacked bars per method (one panel per train-pair count): success and each failure kind as fractions of
+    all rollouts (`experiments.failure_modes`)."""
+    from lerobot_fork.experiments.failure_modes import KINDS, kind_fractions
+
+    table = kind_fractions(episodes, ["train_pairs", "method"])
+    counts = sorted(table.train_pairs.unique())
+    fig, axes = plt.subplots(1, len(counts), figsize=(5.2 * len(counts), 3.6), squeeze=False)
+    colors = ["C2", *(f"C{k}" for k in (3, 1, 4, 5, 0, 7))]
+    for ax, n in zip(axes[0], counts, strict=True):
+        sub = table[table.train_pairs == n]
+        share = sub.failures / sub.rollouts
+        left = 1 - share
+        y = np.arange(len(sub))
+        ax.barh(y, left, color=colors[0], label="success")
+        for k, kind in enumerate(KINDS):
+            width = sub[kind] * share
+            ax.barh(y, width, left=left, color=colors[k + 1], label=kind)
+            left = left + width
+        ax.set_yticks(y, [f"{m} ({r})" for m, r in zip(sub.method, sub.rollouts, strict=True)], fontsize=8)
+        ax.invert_yaxis()
+        ax.set_xlim(0, 1)
+        ax.set_xlabel("fraction of rollouts")
+        ax.set_title(f"{n} train pairs", fontsize=9)
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, fontsize=7, frameon=False, loc="upper center", ncol=4)
+    _save(fig, path, rect=(0, 0, 1, 0.86))
+
+
+def plot_failure_traces(data, path: Path):
+    """Can height above its start against the step, one panel per method and train-pair count: failures
+    coloured by kind, successes in grey."""
+    from lerobot_fork.experiments.failure_modes import KINDS
+
+    episodes, traces = data
+    methods = list(dict.fromkeys(episodes.method))
+    counts = sorted(episodes.train_pairs.unique())
+    fig, axes = plt.subplots(len(methods), len(counts), figsize=(4.2 * len(counts), 1.8 * len(methods) + 0.6),
+                             squeeze=False, sharex=True, sharey=True)
+    colors = {kind: f"C{k}" for kind, k in zip(KINDS, (3, 1, 4, 5, 0, 7), strict=True)}
+    for i, m in enumerate(methods):
+        for j, n in enumerate(counts):
+            ax = axes[i][j]
+            for row in episodes[(episodes.method == m) & (episodes.train_pairs == n)].itertuples():
+                z = traces[(row.run_id, row.seed)]["can_pos"][:, 2]
+                ok = bool(row.success)
+                ax.plot(z - z[0], lw=0.5 if ok else 0.9, alpha=0.35 if ok else 0.8,
+                        color="0.6" if ok else colors[row.kind])
+            ax.set_title(f"{m}, {n} pairs", fontsize=8)
+            if j == 0:
+                ax.set_ylabel("can lift (m)", fontsize=8)
+    for ax in axes[-1]:
+        ax.set_xlabel("step")
+    handles = [plt.Line2D([], [], color="0.6", label="success")] + [
+        plt.Line2D([], [], color=c, label=k) for k, c in colors.items()]
+    fig.legend(handles=handles, fontsize=7, frameon=False, loc="upper center", ncol=4)
+    _save(fig, path, rect=(0, 0, 1, 1 - 0.5 / (1.8 * len(methods) + 0.6)))

@@ -41,11 +41,11 @@ from lerobot_fork.evaluation.failure_prediction import (
     running_mean,
     standardized,
 )
+from lerobot_fork.experiments.failure_modes import CAN_Z
 from lerobot_fork.monitor.rnd import RNDConfig
 from lerobot_fork.provenance import code_revision, environment
 
 DETECTORS = ("fork-monitor", "policy-nll", "rnd", "length")
-CAN_Z = 9  # robomimic "object" in robosuite 1.5 order: to_eef (7), can pos (3), can quat (4)
 
 
 @dataclass(frozen=True)
@@ -171,22 +171,17 @@ def failure_event(episode: dict, env_key: str = "environment_state") -> int | No
 
 
 FAILURE_KINDS = ("never lifted", "left the workspace", "dropped", "held at the horizon")
-LIFT = 0.04  # m above its initial height: the can is off the table (the generator's own lift test)
 
 
 def failure_kind(episode: dict, env_key: str = "environment_state") -> str | None:
-    """What a failed rollout did with the can, from its heights (None for a success): never lifted; left the
-    workspace (below the bins); dropped (lifted, back down by the end); held at the horizon (still up)."""
-    from lerobot_fork.sim.expert import CAN_GONE_Z
+    """What a failed rollout did with the can (None for a success): never lifted; left the workspace (below the
+    bins); dropped (lifted, back down by the end); held at the horizon (still up). The coarse kinds of
+    `failure_modes.failure_kind`."""
+    from lerobot_fork.experiments.failure_modes import COARSE
+    from lerobot_fork.experiments.failure_modes import failure_kind as fine_kind
 
-    if bool(episode["success"]):
-        return None
-    z = np.asarray(episode["obs"][env_key])[:, CAN_Z]
-    if (z < CAN_GONE_Z).any():
-        return FAILURE_KINDS[1]
-    if z.max() < z[0] + LIFT:
-        return FAILURE_KINDS[0]
-    return FAILURE_KINDS[3] if z[-1] >= z[0] + LIFT else FAILURE_KINDS[2]
+    kind = fine_kind(episode["obs"][env_key], bool(episode["success"]))
+    return None if kind is None else COARSE[kind]
 
 
 def run_eval(cfg: MonitorEvalConfig, log=print) -> Path:
