@@ -140,10 +140,11 @@ def build_split_library(cfg: MonitorEvalConfig, seed: int):
 
     table = run_dir(cfg, seed, cfg.library_method) / "data" / "meta" / "lerobot_fork_truncation.parquet"
     lib_dir = Path(cfg.out) / "libraries" / f"s{seed}"
-    if not lib_dir.is_dir():
-        library, provenance = library_from_dataset(cfg.repo_id, cfg.root, table, MonitorConfig(alpha=cfg.alpha))
-        save_library(library, lib_dir, provenance)
     data = dataset_episodes(cfg.repo_id, cfg.root, table)
+    if not lib_dir.is_dir():
+        library, provenance = library_from_dataset(cfg.repo_id, cfg.root, table, MonitorConfig(alpha=cfg.alpha),
+                                                   data=data)
+        save_library(library, lib_dir, provenance)
     successes = [o for (o, _), ok in zip(data["references"], data["is_success"], strict=True) if ok]
     return load_library(lib_dir), lib_dir, RNDScorer.fit(successes, cfg.rnd)
 

@@ -57,9 +57,11 @@ def dataset_episodes(repo_id: str, root, table_path) -> dict:
     return {"references": refs, "is_success": flags, "calibration": calib, "roles": roles, "episodes": used}
 
 
-def library_from_dataset(repo_id: str, root, table_path, config: MonitorConfig = MonitorConfig()) -> tuple:
-    """(library calibrated on the held-out successes, provenance dict)."""
-    data = dataset_episodes(repo_id, root, table_path)
+def library_from_dataset(repo_id: str, root, table_path, config: MonitorConfig = MonitorConfig(),
+                         data: dict | None = None) -> tuple:
+    """(library calibrated on the held-out successes, provenance dict). data: what `dataset_episodes` returned
+    for the same arguments, when the caller has read it already."""
+    data = dataset_episodes(repo_id, root, table_path) if data is None else data
     roles = data["roles"]
     library = build_library(data["references"], data["is_success"], roles.continuous_action_columns,
                             roles.discrete_action_columns, config)
