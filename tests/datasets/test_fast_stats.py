@@ -2,9 +2,9 @@
 
 import numpy as np
 import pytest
-from lerobot.datasets.compute_stats import compute_episode_stats
+from lerobot.datasets.compute_stats import aggregate_stats, compute_episode_stats
 
-from lerobot_fork.datasets.fast_stats import numeric_episode_stats
+from lerobot_fork.datasets.fast_stats import StatsFold, numeric_episode_stats
 
 
 def lerobot_stats(columns: dict) -> dict:
@@ -110,3 +110,52 @@ def test_non_contiguous_and_non_finite_columns_equal_lerobot():
     columns = {"strided": wide[::2, 1::3], "fortran": np.asfortranarray(wide), "nan": with_nan}
     with np.errstate(invalid="ignore"):
         assert_same(numeric_episode_stats(columns), lerobot_stats(columns))
+
+
+def _episode_stats(rng, length, extra=False):
+    columns = {"observation.state": rng.normal(size=(length, 5)).astype(np.float32),
+               "action": rng.normal(size=(length, 3)),  # float64
+               "timestamp": (np.arange(length) / 20).astype(np.float32),
+               "index": np.arange(length) + int(rng.integers(1000)),
+               "next.success": rng.random(length) < 0.1,
+               "observation.image": rng.random((length, 3, 1, 1)).astype(np.float32)}
+    if extra:
+        columns["observation.extra"] = rng.normal(size=(length, 2)).astype(np.float32)
+    stats = numeric_episode_stats({k: v for k, v in columns.items() if k != "observation.image"})
+    stats["observation.image"] = {s: v.reshape(3, 1, 1) if s != "count" else v
+                                  for s, v in numeric_episode_stats({"i": columns["observation.image"][:, :, 0, 0]})["i"].items()}
+    return stats
+
+
+def _assert_same(a, b):
+    assert set(a) == set(b)
+    for key in a:
+        assert set(a[key]) == set(b[key]), key
+        for name in a[key]:
+            x, y = a[key][name], b[key][name]
+            assert x.dtype == y.dtype and x.shape == y.shape, (key, name, x.dtype, y.dtype, x.shape, y.shape)
+            assert x.tobytes() == y.tobytes(), (key, name)
+
+
+@pytest.mark.parametrize("episodes", [1, 2, 3, 40])
+def test_stats_fold_is_lerobots_fold_to_the_bit(episodes):
+    rng = np.random.default_rng(episodes)
+    stream = [_episode_stats(rng, int(rng.integers(2, 200))) for _ in range(episodes)]
+    fold, expected = StatsFold(), None
+    assert fold.result() is None
+    for stats in stream:
+        fold.add(stats)
+        expected = stats if expected is None else aggregate_stats([expected, stats])
+        _assert_same(fold.result(), expected)  # at every step, also while the flat form holds it
+
+
+def test_stats_fold_takes_lerobots_path_for_an_episode_that_looks_otherwise():
+    rng = np.random.default_rng(7)
+    stream = [_episode_stats(rng, 50) for _ in range(5)] + [_episode_stats(rng, 60, extra=True)] + \
+        [_episode_stats(rng, 70) for _ in range(4)]
+    stream[8]["action"] = {s: v.astype(np.float32) if s != "count" else v for s, v in stream[8]["action"].items()}
+    fold, expected = StatsFold(), None
+    for stats in stream:
+        fold.add(stats)
+        expected = stats if expected is None else aggregate_stats([expected, stats])
+    _assert_same(fold.result(), expected)

@@ -11,10 +11,10 @@ truncated copy of the dataset would give (tests/curation/test_filter.py checks t
 Normalization statistics (`stats="kept"`, the default): lerobot-train normalizes with `dataset.meta.stats`, and
 the curated-dataset route recomputes them over the frames it writes. So does the filter: `.meta` is a shallow
 copy of the wrapped dataset's metadata whose `stats` are lerobot's per-episode stats (`get_feature_stats`) of
-every kept prefix, one per copy, folded with lerobot's `aggregate_stats` in episode order -- what `curate` writes
-for the same table, so the two routes train with the same normalization. Image and video features keep the
-wrapped dataset's stats (recomputing them would decode every kept frame; lerobot-train's `use_imagenet_stats`
-replaces them anyway). `stats="source"` keeps the wrapped dataset's stats and its `meta` object unchanged.
+every kept prefix, one per copy, folded as lerobot's `aggregate_stats` folds them (`fast_stats.StatsFold`,
+bit-identical) in episode order -- what `curate` writes for the same table, so the two routes train with the
+same normalization. Image and video features keep the wrapped dataset's stats (recomputing them would decode
+every kept frame; lerobot-train's `use_imagenet_stats` replaces them anyway). `stats="source"` keeps the wrapped dataset's stats and its `meta` object unchanged.
 
 The truncation table (written by `lerobot-fork curate`, parquet or JSON records) has one row per source episode;
 `load_truncation_table` reads and validates it. A table that does not cover every episode of the wrapped dataset
@@ -31,10 +31,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import torch
-from lerobot.datasets.compute_stats import aggregate_stats, get_feature_stats
+from lerobot.datasets.compute_stats import get_feature_stats
 from lerobot.datasets.sampler import EpisodeAwareSampler
 
 from lerobot_fork.datasets.episode_reader import episodes_column
+from lerobot_fork.datasets.fast_stats import StatsFold
 from lerobot_fork.errors import ForkError
 
 REQUIRED_COLUMNS = ("episode_index", "pair_id", "role", "tau_s", "tau_f", "keep_len", "multiplicity", "score_max",
@@ -262,7 +263,7 @@ class FilteredDataset(torch.utils.data.Dataset):
         meta = self._dataset.meta
         keys = [k for k, ft in meta.features.items() if ft["dtype"] not in _NO_STATS_DTYPES]
         columns = self._dataset.hf_dataset.with_format("numpy", columns=keys)
-        folded = None
+        folded = StatsFold()  # lerobot's aggregate_stats fold, bit-identical (datasets.fast_stats)
         for row in range(len(self._ep)):
             first = self._relative(int(self._ep_start[row]))
             last = self._relative(int(self._ep_start[row] + self._ep_keep[row] - 1))
@@ -275,9 +276,9 @@ class FilteredDataset(torch.utils.data.Dataset):
                 values = np.asarray(frames[key])  # [T] or [T, D]
                 episode_stats[key] = get_feature_stats(values, axis=0, keepdims=values.ndim == 1)
             for _ in range(int(self._ep_copies[row])):  # one fold per copy, as lerobot's writer folds episodes
-                folded = episode_stats if folded is None else aggregate_stats([folded, episode_stats])
+                folded.add(episode_stats)
         view = copy.copy(meta)
-        view.stats = {**{key: dict(value) for key, value in (meta.stats or {}).items()}, **folded}
+        view.stats = {**{key: dict(value) for key, value in (meta.stats or {}).items()}, **(folded.result() or {})}
         return view
 
     # -- the torch Dataset ---------------------------------------------------------------------------------------

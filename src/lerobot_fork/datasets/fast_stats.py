@@ -176,3 +176,140 @@ def _count_below(ordered: np.ndarray, values: np.ndarray) -> np.ndarray:
 
 def _lerobot_stats(array: np.ndarray) -> dict[str, np.ndarray]:
     return get_feature_stats(array, axis=0, keepdims=array.ndim == 1)
+
+
+class StatsFold:
+    """lerobot's running fold of per-episode stats, `acc = s if acc is None else aggregate_stats([acc, s])`
+    (as `LeRobotDatasetMetadata.save_episode` does), bit-identical, at a fraction of its cost.
+
+    Why: `aggregate_stats` validates, stacks and reduces every statistic of every feature from Python: about 1 ms
+    per episode for a low-dim dataset, measured, i.e. 20 s of a 20,000-episode write, all of it on the process
+    that writes the metadata (the Ray engine's driver, which shares the cores with the workers). Its arithmetic
+    on two stacked rows is elementwise (a two-row sum is one addition, a two-row min one `np.minimum`), so it
+    can run on each statistic of all features at once, flattened and concatenated per group of features whose
+    statistics have the same dtypes, in the same dtypes and the same order of operations. The first folds go
+    through lerobot's function until the accumulator's dtypes stop changing (float32 means become float64 after
+    the first); an episode whose stats look otherwise (other features, statistics, dtypes or shapes) goes
+    through it too. `tests/datasets/test_fast_stats.py` compares the two exactly.
+    """
+
+    def __init__(self):
+        self._acc, self._plan, self._flat = None, None, None
+
+    def add(self, stats: dict) -> None:
+        from lerobot.datasets.compute_stats import aggregate_stats
+
+        if self._plan is not None:
+            if _layout(stats) == self._plan.new_layout:
+                self._flat = self._plan.fold(self._flat, stats)
+                return
+            self._acc, self._plan, self._flat = self._plan.unflatten(self._flat), None, None
+        if self._acc is None:
+            self._acc = stats
+            return
+        before = _signature(self._acc)
+        self._acc = aggregate_stats([self._acc, stats])
+        if _signature(self._acc) == before:
+            self._plan = _FlatPlan.build(self._acc, stats)
+            if self._plan is not None:
+                self._flat, self._acc = self._plan.flatten(self._acc), None
+
+    def result(self) -> dict | None:
+        """The folded stats ({feature: {statistic: array}}), None before the first `add`."""
+        return self._acc if self._plan is None else self._plan.unflatten(self._flat)
+
+
+def _signature(stats: dict) -> tuple:
+    """Features, statistics, dtypes and shapes, in sorted order (aggregate_stats orders its result by a set)."""
+    return tuple(sorted((k, tuple(sorted((s, v.dtype.str, v.shape) for s, v in ft.items())))
+                        for k, ft in stats.items()))
+
+
+def _layout(stats: dict) -> tuple:
+    """_signature in the dict's own order (cheaper; episodes' stats come in one order)."""
+    return tuple((k, tuple((s, v.dtype.str, v.shape) for s, v in ft.items())) for k, ft in stats.items())
+
+
+_MOMENTS = ("min", "max", "mean", "std", "count")
+
+
+class _FlatPlan:
+    """Where each feature's statistics sit in the flat arrays of its group (features with equal dtypes)."""
+
+    def __init__(self, groups, shapes, new_layout):
+        self.groups = groups  # [(features, sizes [n] int, quantile keys)]
+        self.shapes = shapes  # {feature: shape of its statistics}
+        self.new_layout = new_layout  # what an episode's stats must look like to be folded here
+
+    @classmethod
+    def build(cls, acc: dict, new: dict):
+        """The plan for folding stats shaped like `new` into `acc`, or None where the flat form does not apply."""
+        if set(acc) != set(new):
+            return None
+        groups, shapes = {}, {}
+        for key in sorted(acc):
+            a, b = acc[key], new[key]
+            names = list(a)
+            quantiles = tuple(sorted(s for s in names if s.startswith("q") and s[1:].isdigit()))
+            if set(names) != set(_MOMENTS) | set(quantiles) or set(b) != set(names):
+                return None
+            shape = a["mean"].shape
+            arrays = [v for s, v in (*a.items(), *b.items()) if s != "count"]
+            if any(not isinstance(v, np.ndarray) or v.shape != shape or v.dtype.kind not in "biuf" for v in arrays):
+                return None
+            if a["count"].shape != (1,) or b["count"].shape != (1,) or len(shape) == 0:
+                return None
+            profile = (quantiles, tuple((s, a[s].dtype.str, b[s].dtype.str) for s in sorted(names)))
+            groups.setdefault(profile, []).append(key)
+            shapes[key] = shape
+        plan = [(tuple(keys), np.array([int(np.prod(shapes[k])) for k in keys]), profile[0])
+                for profile, keys in groups.items()]
+        return cls(plan, shapes, _layout(new))
+
+    def flatten(self, stats: dict) -> list[dict]:
+        return [_gather(stats, keys, quantiles) for keys, _, quantiles in self.groups]
+
+    def unflatten(self, flat: list[dict]) -> dict:
+        out = {}
+        for (keys, sizes, _), arrays in zip(self.groups, flat, strict=True):
+            bounds = np.cumsum(sizes)[:-1]
+            parts = {s: np.split(v, bounds) for s, v in arrays.items() if s != "count"}
+            for k, key in enumerate(keys):
+                out[key] = {s: parts[s][k].reshape(self.shapes[key]) for s in parts}
+                out[key]["count"] = arrays["count"][k:k + 1].copy()
+        return out
+
+    def fold(self, flat: list[dict], stats: dict) -> list[dict]:
+        return [_fold_group(acc, _gather(stats, keys, quantiles), sizes)
+                for (keys, sizes, quantiles), acc in zip(self.groups, flat, strict=True)]
+
+
+def _gather(stats: dict, keys, quantiles) -> dict:
+    out = {s: np.concatenate([stats[k][s].reshape(-1) for k in keys]) for s in (*_MOMENTS[:4], *quantiles)}
+    out["count"] = np.concatenate([stats[k]["count"] for k in keys])
+    return out
+
+
+def _fold_group(a: dict, b: dict, sizes: np.ndarray) -> dict:
+    """aggregate_feature_stats([a, b]) on flat arrays, operation for operation."""
+    na, nb = np.repeat(a["count"], sizes), np.repeat(b["count"], sizes)  # the stacked counts, broadcast
+    total = na + nb
+    dtype = np.result_type(a["mean"], b["mean"])  # np.stack's common dtype
+    mean_a, mean_b = a["mean"].astype(dtype, copy=False), b["mean"].astype(dtype, copy=False)
+    mean = (mean_a * na + mean_b * nb) / total
+    var_a, var_b = a["std"] ** 2, b["std"] ** 2
+    dtype = np.result_type(var_a, var_b)
+    var_a, var_b = var_a.astype(dtype, copy=False), var_b.astype(dtype, copy=False)
+    var = ((var_a + (mean_a - mean) ** 2) * na + (var_b + (mean_b - mean) ** 2) * nb) / total
+    out = {"min": np.minimum(*_common(a["min"], b["min"])), "max": np.maximum(*_common(a["max"], b["max"])),
+           "mean": mean, "std": np.sqrt(var), "count": a["count"] + b["count"]}
+    for s, q in a.items():
+        if s not in out:
+            qa, qb = _common(q, b[s])
+            out[s] = (qa * na + qb * nb) / total
+    return out
+
+
+def _common(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    dtype = np.result_type(a, b)
+    return a.astype(dtype, copy=False), b.astype(dtype, copy=False)

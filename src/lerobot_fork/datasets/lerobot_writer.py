@@ -6,8 +6,8 @@ video features): the same data parquet (one row group per episode, same schema, 
 the same meta/episodes parquet (row groups of 10), and meta/info.json, meta/tasks.parquet, meta/stats.json
 through lerobot's `LeRobotDatasetMetadata.create`, `save_episode_tasks`, `write_info`, `write_stats`.
 Per-episode stats are lerobot's `compute_episode_stats` (numeric features through `fast_stats`, its
-bit-identical vectorised form) and are folded with its `aggregate_stats` in the same order as lerobot,
-so stats.json matches to the bit.
+bit-identical vectorised form) and are folded as its `aggregate_stats` folds them, in the same order as
+lerobot (`fast_stats.StatsFold`, the same arithmetic on all features at once), so stats.json matches to the bit.
 What it skips is the per-frame work (`add_frame` validation, one PNG file per frame, `Dataset.from_dict`
 and `embed_images` per episode) and rewriting info.json and stats.json after every episode.
 
@@ -33,7 +33,6 @@ import PIL.Image
 import pyarrow as pa
 import pyarrow.parquet as pq
 from lerobot.datasets.compute_stats import (
-    aggregate_stats,
     auto_downsample_height_width,
     get_feature_stats,
     sample_indices,
@@ -46,7 +45,7 @@ from lerobot.utils.constants import DEFAULT_FEATURES
 from lerobot.utils.utils import flatten_dict
 from tqdm import tqdm
 
-from lerobot_fork.datasets.fast_stats import numeric_episode_stats
+from lerobot_fork.datasets.fast_stats import StatsFold, numeric_episode_stats
 from lerobot_fork.errors import ForkError, io_error
 
 EpisodeArrays = Mapping[str, "np.ndarray | str"]  # {feature key: [T, ...]} plus "task": str
@@ -262,7 +261,7 @@ def _write_episodes(
     all_features = meta.features  # user features + DEFAULT_FEATURES, lerobot's order
     hf_schema = get_hf_features_from_features(all_features).arrow_schema
     data, episode_meta = _DataFiles(root, meta), _EpisodeMetaFiles(root, meta)
-    dataset_stats = None
+    dataset_stats = StatsFold()  # lerobot's aggregate_stats fold, bit-identical (fast_stats)
     try:
         for episode_index, episode in enumerate(
             tqdm(episodes, desc="write", unit="episode", total=_length(episodes), disable=not progress)
@@ -287,8 +286,8 @@ def _write_episodes(
                 | flatten_dict({"stats": stats})
             )
             # same fold as LeRobotDatasetMetadata.save_episode, so the floats match the add_frame loop
-            dataset_stats = stats if dataset_stats is None else aggregate_stats([dataset_stats, stats])
-        if dataset_stats is None:
+            dataset_stats.add(stats)
+        if dataset_stats.result() is None:
             raise ForkError("no episodes to write", file=root)
     finally:
         data.close()
@@ -298,7 +297,7 @@ def _write_episodes(
     meta.info.total_tasks = len(meta.tasks)
     meta.info.splits = {"train": f"0:{meta.info.total_episodes}"}
     write_info(meta.info, root)
-    write_stats(_ordered_stats(dataset_stats, all_features, stats), root)
+    write_stats(_ordered_stats(dataset_stats.result(), all_features, stats), root)
 
 
 def episode_table(episode: EpisodeArrays, array_features: dict, all_features: dict, hf_schema: pa.Schema,

@@ -18,12 +18,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pyarrow.parquet as pq
-from lerobot.datasets.compute_stats import aggregate_stats
 from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
 from lerobot.datasets.feature_utils import get_hf_features_from_features
 from lerobot.datasets.io_utils import write_info, write_stats
 from lerobot.utils.utils import flatten_dict
 
+from lerobot_fork.datasets.fast_stats import StatsFold
 from lerobot_fork.datasets.lerobot_writer import (
     EpisodeArrays,
     _checked_features,
@@ -106,7 +106,7 @@ class Finisher:
     def __init__(self, staging: Path, meta):
         self.staging, self.meta = Path(staging), meta
         self._episodes = _EpisodeMetaFiles(self.staging, meta)
-        self._stats, self._example, self._next, self._frames = None, None, 0, 0
+        self._stats, self._example, self._next, self._frames = StatsFold(), None, 0, 0
 
     def add(self, rows: list[dict]) -> None:
         for row in rows:
@@ -115,7 +115,7 @@ class Finisher:
                                 f"where {self._next} was due", file=self.staging)
             stats = self._example = row["stats"]
             self._episodes.append({k: v for k, v in row.items() if k != "stats"} | flatten_dict({"stats": stats}))
-            self._stats = stats if self._stats is None else aggregate_stats([self._stats, stats])
+            self._stats.add(stats)
             self._next += 1
             self._frames = int(row["dataset_to_index"])
 
@@ -128,4 +128,4 @@ class Finisher:
         info.total_tasks = len(self.meta.tasks)
         info.splits = {"train": f"0:{info.total_episodes}"}
         write_info(info, self.staging)
-        write_stats(_ordered_stats(self._stats, self.meta.features, self._example), self.staging)
+        write_stats(_ordered_stats(self._stats.result(), self.meta.features, self._example), self.staging)
