@@ -14,7 +14,8 @@ copy of the wrapped dataset's metadata whose `stats` are lerobot's per-episode s
 every kept prefix, one per copy, folded as lerobot's `aggregate_stats` folds them (`fast_stats.StatsFold`,
 bit-identical) in episode order -- what `curate` writes for the same table, so the two routes train with the
 same normalization. Image and video features keep the wrapped dataset's stats (recomputing them would decode
-every kept frame; lerobot-train's `use_imagenet_stats` replaces them anyway). `stats="source"` keeps the wrapped dataset's stats and its `meta` object unchanged.
+every kept frame; lerobot-train's `use_imagenet_stats` replaces them anyway). `stats="source"` keeps the wrapped
+dataset's stats and its `meta` object unchanged.
 
 The truncation table (written by `lerobot-fork curate`, parquet or JSON records) has one row per source episode;
 `load_truncation_table` reads and validates it. A table that does not cover every episode of the wrapped dataset
