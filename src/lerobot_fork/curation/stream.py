@@ -205,12 +205,13 @@ def _mine_job(inputs: EpisodeInputs, item):
 
 def mine_in_batches(usable, inputs: EpisodeInputs, miner, successes, *, batch: int | None = None,
                     report_pairs: int | None = None, progress: bool = True, engine=None, factory=None, roles=None):
-    """Mine `usable` [(pair_id, success ep, failure ep, distance)] in batches with one calibration: the first
-    batch here (it learns the calibration on `successes` [(obs, act)] when the detector calibrates), the rest on
-    `engine` (None: here too). Returns ({pair_id: ForkSummary}, {pair_id: PairFork} of the first
-    `report_pairs` pairs, the calibration or None). The action roles are `roles`' (None: `inputs.roles`)."""
+    """Mine `usable` [(pair_id, success ep, failure ep, distance)] in batches with one calibration, learnt here
+    first from `successes` [(obs, act)] when the detector calibrates, then every batch on `engine` (None: here
+    too). Returns ({pair_id: ForkSummary}, {pair_id: PairFork} of the first `report_pairs` pairs, the calibration
+    or None). The action roles are `roles`' (None: `inputs.roles`)."""
     from tqdm import tqdm
 
+    from lerobot_fork.core.detectors import calibration_of
     from lerobot_fork.curation.engines import LocalEngine
 
     batch = MINE_BATCH if batch is None else batch
@@ -221,22 +222,31 @@ def mine_in_batches(usable, inputs: EpisodeInputs, miner, successes, *, batch: i
     parts = [order[a:a + batch] for a in range(0, len(order), batch)]
     roles = inputs.roles if roles is None else roles
     actions = (roles.continuous_action_columns, roles.discrete_action_columns)
+    calibration = calibration_of(miner, successes, *actions)
     forks, report = {}, {}
+    engine, factory = (LocalEngine(), lambda: inputs) if engine is None else (engine, factory)
+    items = [(part, miner, None, calibration, report_ids & {pid for pid, *_ in part}, actions) for part in parts]
     with tqdm(total=len(usable), desc="mine", unit="pair", disable=not progress) as bar:
-        calibration, summaries, found = _mine_job(inputs, (parts[0], miner, successes, None, report_ids, actions))
-        forks.update(summaries)
-        report.update(found)
-        bar.update(len(parts[0]))
-        engine, factory = (LocalEngine(), lambda: inputs) if engine is None else (engine, factory)
-        items = [(part, miner, None, calibration, report_ids & {pid for pid, *_ in part}, actions)
-                 for part in parts[1:]]
-        for (_, summaries, found), part in zip(engine.imap(factory, _mine_job, items, desc="mine"), parts[1:]):
+        for (_, summaries, found), part in zip(engine.imap(factory, _mine_job, items, desc="mine"), parts):
             forks.update(summaries)
             report.update(found)
             bar.update(len(part))
     forks = {pid: forks[pid] for pid, *_ in usable}  # in the pairs' order, whatever the mining order was
     report = {pid: report[pid] for pid, *_ in usable if pid in report}
     return forks, report, calibration
+
+
+def _read_job(inputs: EpisodeInputs, episodes) -> list:
+    return [inputs(e) for e in episodes]
+
+
+def read_episodes(engine, factory, inputs: EpisodeInputs, episodes, part: int = 100) -> list:
+    """[(obs, act)] of `episodes` (what the miner reads), in order, read in parts of `part` on `engine`."""
+    from lerobot_fork.curation.engines import chunks
+
+    episodes = list(episodes)
+    items = [episodes[r.start:r.stop] for r in chunks(len(episodes), part)]
+    return [x for result in engine.imap(factory, _read_job, items, desc="read") for x in result]
 
 
 def _write_job(inputs: EpisodeInputs, item) -> list[dict]:
