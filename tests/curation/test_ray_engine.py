@@ -130,3 +130,35 @@ def test_a_killed_driver_leaves_no_output(cluster, synthetic, tmp_path):
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
     assert not out.exists()
+
+
+@pytest.mark.parametrize("preset", ["auto", "paper"])
+def test_ray_mines_latents_encoded_by_its_workers_as_the_local_engine_does(cluster, tmp_path, monkeypatch, preset):
+    """--space latent on Ray: the workers encode the frames (an actor pool, stream.engine_encoder), the driver
+    caches them as the local engine would, and the mined forks and curated frames equal the local engine's."""
+    from lerobot_fork.latent.cache import LatentCache
+    from lerobot_fork.latent.synthetic_images import write_visual_pairs
+
+    monkeypatch.setattr(stream, "ENCODE_PART", 1)  # one encode job per episode
+    monkeypatch.setattr(stream, "MINE_BATCH", 1)
+    roots = {}
+    for name in ("a", "b"):  # two copies: each engine fills its own latent cache
+        roots[name] = tmp_path / f"src_{name}"
+        write_visual_pairs(roots[name], 3, steps=48, image_size=24, seed=5, forks=[20, 26, 30])
+    labels = tmp_path / "labels.parquet"
+    pd.DataFrame({"episode_index": np.arange(6), "success": np.arange(6) % 2 == 0,
+                  "pair_id": np.arange(6) // 2}).to_parquet(labels, index=False)
+    config = CurateConfig(preset=preset, space="latent", encoder="random_conv", labels=str(labels))
+    local = curate("local/visual_pairs", roots["a"], "local/a", tmp_path / "a", config, progress=False)
+    far = curate("local/visual_pairs", roots["b"], "local/b", tmp_path / "b", config, progress=False, engine="ray")
+    (za,), (zb,) = (list(LatentCache.beside(r).directory.glob("*.npz")) for r in roots.values())
+    assert za.name == zb.name and len(np.load(zb).files) == 6  # the same cache entry, every episode
+    with np.load(za) as a, np.load(zb) as b:  # batches differ (one episode per job): float tolerance, not bits
+        for key in a.files:
+            np.testing.assert_allclose(a[key], b[key], rtol=1e-5, atol=1e-6, err_msg=key)
+    cols = ["episode_index", "role", "tau_s", "tau_f", "keep_len", "multiplicity"]
+    pd.testing.assert_frame_equal(local.table[cols], far.table[cols])
+    _, fa = _frames(tmp_path / "a", "local/a")
+    _, fb = _frames(tmp_path / "b", "local/b")
+    for key in fa:
+        np.testing.assert_array_equal(np.asarray(fa[key]), np.asarray(fb[key]), err_msg=key)

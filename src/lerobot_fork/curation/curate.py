@@ -118,9 +118,6 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
         raise ForkError(f"on_bad_pair must be 'error' or 'skip', got {config.on_bad_pair!r}")
     miner = config.miner()
     config = replace(config, rule=_check_rule(config.rule))
-    if engine == "ray" and config.space != "state":
-        raise ForkError("--engine ray mines state columns only for now; use --engine local for --space "
-                        f"{config.space}", key="engine")
     dataset = open_source_metadata(repo_id, root, progress=progress)  # metadata; frames one episode at a time
     root, output_root = Path(dataset.root), Path(output_root)
     if output_root.resolve() == root.resolve() or output_root.resolve().is_relative_to(root.resolve()):
@@ -156,10 +153,10 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
         raise ForkError(f"--engine ray writes frame data only for now; video features {video_keys}: use --engine "
                         "local", key="engine")
     with make_engine(engine, ray_address, workers) as runner:  # a Ray engine's workers end with the block
-        latent = None if config.space == "state" else _latent_observations(dataset, config, progress)  # {ep: [T, D]}
-        frames_of = stream.EpisodeInputs(dataset, roles, config, latent)
+        latent = None if config.space == "state" else _latent_observations(dataset, config, progress, runner)
+        frames_of = stream.EpisodeInputs(dataset, roles, config, latent)  # latent: {ep: [T, D]}
         factory = (lambda: frames_of) if runner.name == "local" else \
-            stream.SourceSpec(repo_id, str(root), roles, config)
+            stream.SourceSpec(repo_id, str(root), roles, config, None if latent is None else runner.put(latent))
         scan = stream.scan(runner, factory, frames_of, episodes, flags=flags, progress=progress,
                            max_distinct=MAX_DISCRETE_VALUES if roles.source["discrete_actions"] == PENDING else None)
         roles = roles.with_discrete(scan.discrete or ())
@@ -348,14 +345,20 @@ def _adapter_quaternions(dataset, sidecar, config):
     return (starts, f"adapter spec {sidecar['source']['adapter']}") if starts else (None, None)
 
 
-def _latent_observations(dataset, config, progress) -> dict:
+def _latent_observations(dataset, config, progress, runner) -> dict:
     """{episode: [T, D]} the encoder's latents (or hybrid state + latents) of every episode, through the full
-    LeRobotDataset (the encoder decodes its cameras)."""
+    LeRobotDataset (the encoder decodes its cameras); on a Ray engine the frames missing from the latent cache
+    are encoded by its workers (an actor pool, one GPU per actor where the device is CUDA)."""
     from lerobot_fork.latent.observation_space import episode_observations
 
+    encode = None
+    if runner.name != "local":
+        spec = stream.EncodeSpec(dataset.repo_id, str(dataset.root), config.encoder, config.encoder_weights,
+                                 config.device)
+        encode = stream.engine_encoder(runner, spec, progress)
     return episode_observations(dataset.full(progress), episode_indices=None, space=config.space,
                                 encoder=config.encoder, encoder_weights=config.encoder_weights,
-                                cameras=config.cameras, device=config.device, progress=progress)
+                                cameras=config.cameras, device=config.device, progress=progress, encode=encode)
 
 
 def _check_rule(rule: str) -> str:

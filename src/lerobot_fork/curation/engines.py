@@ -39,10 +39,13 @@ class LocalEngine(_Engine):
     name = "local"
     workers = 1
 
-    def imap(self, factory: Callable, fn: Callable, items: Iterable, *, desc: str = "") -> Iterator:
+    def imap(self, factory: Callable, fn: Callable, items: Iterable, *, desc: str = "", gpus: float = 0) -> Iterator:
         context = factory()
         for item in items:
             yield fn(context, item)
+
+    def put(self, value):
+        return value
 
 
 class RayEngine(_Engine):
@@ -62,33 +65,50 @@ class RayEngine(_Engine):
                      **({} if address else {"num_cpus": workers}))
         cpus = int(ray.cluster_resources().get("CPU", 1))
         self.workers = max(1, min(int(workers or cpus), cpus))
-        self._actors, self._factory = [], None
+        self._actors, self._factory, self._objects = [], None, []
 
-    def imap(self, factory: Callable, fn: Callable, items: Iterable, *, desc: str = "") -> Iterator:
+    def imap(self, factory: Callable, fn: Callable, items: Iterable, *, desc: str = "", gpus: float = 0) -> Iterator:
+        """fn(context, item) per item on the pool's actors, in item order; gpus: GPUs per actor (then as many
+        actors as the cluster's GPUs allow, at most `workers`)."""
         from ray.util import ActorPool
 
         items = list(items)
         if not items:
             return
-        pool = ActorPool(self._pool(factory))
+        pool = ActorPool(self._pool(factory, gpus))
         yield from pool.map(lambda actor, item: actor.run.remote(fn, item), items)
 
-    def _pool(self, factory) -> list:
+    def put(self, value):
+        """`value` in the cluster's object store, for a factory to `ray.get` on each worker (kept until close)."""
         import ray
 
-        key = pickle.dumps(factory)
+        ref = ray.put(value)
+        self._objects.append(ref)
+        return ref
+
+    def _pool(self, factory, gpus: float = 0) -> list:
+        import ray
+
+        key = (gpus, factory.key() if hasattr(factory, "key") else pickle.dumps(factory))
         if key != self._factory:
-            self.close()
-            worker = ray.remote(num_cpus=1, max_restarts=-1, max_task_retries=-1)(CurateWorker)
-            self._actors, self._factory = [worker.remote(factory) for _ in range(self.workers)], key
+            self._stop_actors()
+            n = self.workers
+            if gpus:
+                n = max(1, min(n, int(ray.cluster_resources().get("GPU", 0) // gpus)))
+            worker = ray.remote(num_cpus=1, num_gpus=gpus, max_restarts=-1, max_task_retries=-1)(CurateWorker)
+            self._actors, self._factory = [worker.remote(factory) for _ in range(n)], key
         return self._actors
 
-    def close(self) -> None:
+    def _stop_actors(self) -> None:
         import ray
 
         for actor in self._actors:
             ray.kill(actor, no_restart=True)
         self._actors, self._factory = [], None
+
+    def close(self) -> None:
+        self._stop_actors()
+        self._objects.clear()
 
 
 class CurateWorker:

@@ -48,17 +48,86 @@ class ScanPart:
 
 @dataclass(frozen=True)
 class SourceSpec:
-    """How a worker opens the source itself (small and picklable)."""
+    """How a worker opens the source itself (small and picklable). latent: the object-store reference of the
+    mined observations {episode: [T, D]} when they are latents (`RayEngine.put`), fetched once per worker."""
 
     repo_id: str
     root: str
     roles: object  # ColumnRoles
     config: object  # CurateConfig
+    latent: object = None
 
     def __call__(self) -> EpisodeInputs:
         from lerobot_fork.datasets.source import open_source_metadata
 
-        return EpisodeInputs(open_source_metadata(self.repo_id, self.root, progress=False), self.roles, self.config)
+        latent = None
+        if self.latent is not None:
+            import ray
+
+            latent = ray.get(self.latent)
+        return EpisodeInputs(open_source_metadata(self.repo_id, self.root, progress=False), self.roles, self.config,
+                             latent)
+
+    def key(self) -> tuple:
+        """What tells two specs apart (an object reference compares by its id)."""
+        import pickle
+
+        return (self.repo_id, self.root, pickle.dumps((self.roles, self.config)),
+                None if self.latent is None else self.latent.hex())
+
+
+@dataclass(frozen=True)
+class EncodeSpec:
+    """How a worker opens the full source (its cameras) and builds the frozen encoder, to encode episodes."""
+
+    repo_id: str
+    root: str
+    encoder: str
+    encoder_weights: str | None
+    device: str
+
+    def __call__(self):
+        from lerobot_fork.latent.encoders import get_encoder
+        from lerobot_fork.latent.observation_space import open_dataset
+
+        return open_dataset(self.root, self.repo_id), get_encoder(self.encoder, weights=self.encoder_weights,
+                                                                  device=self.device)
+
+
+ENCODE_PART = 50  # episodes per encode job
+
+
+def _encode_job(context, item) -> dict:
+    from lerobot_fork.latent.encode import encode_camera
+
+    dataset, encoder = context
+    episodes, camera, batch_size, l2_normalize = item
+    return encode_camera(dataset, encoder, episodes, camera, batch_size=batch_size, l2_normalize=l2_normalize,
+                         progress=False).latents
+
+
+def engine_encoder(engine, spec: EncodeSpec, progress: bool = True):
+    """An `encode(episodes, camera, batch_size, l2_normalize) -> {episode: [T, Z]}` for
+    `latent.observation_space.latent_observations` that encodes parts of ENCODE_PART episodes on `engine`'s
+    workers (one GPU each where the device is CUDA), in order."""
+    from tqdm import tqdm
+
+    from lerobot_fork.curation.engines import chunks
+
+    gpus = 1 if str(spec.device).startswith("cuda") else 0
+
+    def encode(episodes, camera, batch_size, l2_normalize) -> dict:
+        episodes = list(episodes)
+        items = [(episodes[r.start:r.stop], camera, batch_size, l2_normalize)
+                 for r in chunks(len(episodes), ENCODE_PART)]
+        out = {}
+        with tqdm(total=len(episodes), desc=f"encode {camera}", unit="episode", disable=not progress) as bar:
+            for part, item in zip(engine.imap(spec, _encode_job, items, desc="encode", gpus=gpus), items):
+                out.update(part)
+                bar.update(len(item[0]))
+        return out
+
+    return encode
 
 
 class EpisodeInputs:

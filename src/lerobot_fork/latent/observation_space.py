@@ -95,9 +95,12 @@ def _as_cache(cache, root) -> LatentCache | None:
 
 def latent_observations(dataset, episodes: Sequence[int], encoder: FrozenEncoder, *, cameras=None,
                         batch_size: int = 64, l2_normalize: bool = True, cache=True,
-                        progress: bool = True) -> dict[int, np.ndarray]:
+                        progress: bool = True, encode=None) -> dict[int, np.ndarray]:
     """episode -> latents of the cameras, concatenated [T, K * Z] float32. `cache`: True (beside the
-    dataset), False, or a directory / LatentCache. Prints encoding throughput (frames/s) when progress."""
+    dataset), False, or a directory / LatentCache. Prints encoding throughput (frames/s) when progress.
+    encode: None (here, with `encoder`) or `encode(episodes, camera, batch_size, l2_normalize) -> {episode:
+    [T, Z]}` doing the same elsewhere (`curation.stream.engine_encoder`: on a Ray cluster's workers; `encoder`
+    then only names the cache entry)."""
     episodes = list(dict.fromkeys(int(ep) for ep in episodes))
     cameras = check_cameras(dataset, cameras)
     store = _as_cache(cache, dataset.root)
@@ -112,16 +115,20 @@ def latent_observations(dataset, episodes: Sequence[int], encoder: FrozenEncoder
         if found and progress:
             print(f"latents {cam}: {len(found)} episode(s) from cache {store.entry_paths(key)[0]}", file=sys.stderr)
         if missing:
-            encoded = encode_camera(dataset, encoder, missing, cam, batch_size=batch_size,
-                                    l2_normalize=l2_normalize, progress=progress)
-            if progress:
-                print(f"latents {cam}: encoded {encoded.images} frames with {encoder.spec.name} on "
-                      f"{encoder.device} in {encoded.seconds:.2f} s ({encoded.images_per_second:.1f} frames/s)",
-                      file=sys.stderr)
-            found.update(encoded.latents)
+            if encode is None:
+                encoded = encode_camera(dataset, encoder, missing, cam, batch_size=batch_size,
+                                        l2_normalize=l2_normalize, progress=progress)
+                if progress:
+                    print(f"latents {cam}: encoded {encoded.images} frames with {encoder.spec.name} on "
+                          f"{encoder.device} in {encoded.seconds:.2f} s ({encoded.images_per_second:.1f} frames/s)",
+                          file=sys.stderr)
+                new = encoded.latents
+            else:
+                new = encode(missing, cam, batch_size, l2_normalize)
+            found.update(new)
             if store is not None:
                 try:
-                    store.store(key, identity, encoded.latents, dataset_root=dataset.root)
+                    store.store(key, identity, new, dataset_root=dataset.root)
                 except OSError as err:
                     warnings.warn(f"latents not cached in {store.directory} ({err})", stacklevel=2)
         per_camera.append(found)
@@ -152,14 +159,15 @@ def episode_observations(dataset_or_root, repo_id: str | None = None, episode_in
                          cameras: Sequence[str] | None = None, device: str = "cpu", batch_size: int = 64,
                          l2_normalize: bool = True, cache=True, encoder_weights: str | Path | None = None,
                          seed: int = 0, image_size: int | None = None, latent_weight: float = 0.5,
-                         progress: bool = True) -> dict[int, np.ndarray]:
+                         progress: bool = True, encode=None) -> dict[int, np.ndarray]:
     """Per-episode observations [T, D] for mining, in `space` "state" | "latent" | "hybrid".
 
     dataset_or_root: a LeRobotDataset or its local root. episode_indices: None = all episodes.
     encoder: a registry name (see `lerobot_fork.latent.list_encoders`) or a FrozenEncoder; needed for
     "latent" and "hybrid", built with encoder_weights, device, seed and image_size. cameras: camera keys
     (None = all). cache: True (beside the dataset), False, or a cache directory. latent_weight: share of the
-    latent block in "hybrid" (0.5 = equal).
+    latent block in "hybrid" (0.5 = equal). encode: where the frames missing from the cache are encoded
+    (see `latent_observations`).
     """
     if space not in SPACES:
         raise ForkError(f"space must be one of {SPACES}, got {space!r}")
@@ -175,7 +183,7 @@ def episode_observations(dataset_or_root, repo_id: str | None = None, episode_in
     if isinstance(encoder, str):
         encoder = get_encoder(encoder, weights=encoder_weights, device=device, seed=seed, image_size=image_size)
     latents = latent_observations(dataset, episodes, encoder, cameras=cameras, batch_size=batch_size,
-                                  l2_normalize=l2_normalize, cache=cache, progress=progress)
+                                  l2_normalize=l2_normalize, cache=cache, progress=progress, encode=encode)
     if space == "latent":
         return latents
     return scale_blocks([state_observations(dataset, episodes), latents], [1.0 - latent_weight, latent_weight])
