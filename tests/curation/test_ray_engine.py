@@ -162,3 +162,33 @@ def test_ray_mines_latents_encoded_by_its_workers_as_the_local_engine_does(clust
     _, fb = _frames(tmp_path / "b", "local/b")
     for key in fa:
         np.testing.assert_array_equal(np.asarray(fa[key]), np.asarray(fb[key]), err_msg=key)
+
+
+def test_ray_curates_a_video_dataset_as_the_local_engine_does(cluster, tmp_path, monkeypatch):
+    """Video features on Ray: the data parts on the workers, the videos cut once (video_cut), their metadata
+    and stats in meta/episodes and stats.json exactly where the local engine puts them."""
+    from lerobot_fork.testing import write_plain_lerobot_dataset
+
+    monkeypatch.setattr(stream, "WRITE_PART", 2)  # several data files
+    root = tmp_path / "src"
+    write_plain_lerobot_dataset(root, "local/vid", pairs=3, seed=2, video=True)
+    config = CurateConfig(preset="paper")
+    local = curate("local/vid", root, "local/a", tmp_path / "a", config, progress=False)
+    far = curate("local/vid", root, "local/b", tmp_path / "b", config, progress=False, engine="ray")
+    pd.testing.assert_frame_equal(local.table, far.table)
+    for path in ("meta/stats.json", "meta/lerobot_fork_truncation.parquet"):
+        assert (tmp_path / "a" / path).read_bytes() == (tmp_path / "b" / path).read_bytes(), path
+    videos = sorted(p.relative_to(tmp_path / "a") for p in (tmp_path / "a" / "videos").rglob("*.mp4"))
+    assert videos and videos == sorted(p.relative_to(tmp_path / "b") for p in (tmp_path / "b" / "videos").rglob("*.mp4"))
+    for path in videos:
+        assert (tmp_path / "a" / path).read_bytes() == (tmp_path / "b" / path).read_bytes(), path
+    ds_a, a = _frames(tmp_path / "a", "local/a")
+    ds_b, b = _frames(tmp_path / "b", "local/b")
+    for key in a:
+        np.testing.assert_array_equal(np.asarray(a[key]), np.asarray(b[key]), err_msg=key)
+    columns = [c for c in ds_a.meta.episodes.column_names if not c.startswith("data/")]
+    assert columns == [c for c in ds_b.meta.episodes.column_names if not c.startswith("data/")]
+    for col in columns:
+        assert list(ds_a.meta.episodes[col]) == list(ds_b.meta.episodes[col]), col
+    item_a, item_b = ds_a[len(ds_a) - 1], ds_b[len(ds_b) - 1]  # the last frame, decoded from the cut video
+    np.testing.assert_array_equal(item_a["observation.images.top"].numpy(), item_b["observation.images.top"].numpy())

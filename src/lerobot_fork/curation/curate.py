@@ -149,9 +149,6 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
     labels = None if flags else episode_labels(dataset, **label_args)  # no frames needed: errors before any work
     features = {k: v for k, v in dataset.meta.features.items() if k not in DEFAULT_FEATURES}
     video_keys = [k for k, ft in features.items() if ft["dtype"] == "video"]
-    if engine == "ray" and video_keys:
-        raise ForkError(f"--engine ray writes frame data only for now; video features {video_keys}: use --engine "
-                        "local", key="engine")
     with make_engine(engine, ray_address, workers) as runner:  # a Ray engine's workers end with the block
         latent = None if config.space == "state" else _latent_observations(dataset, config, progress, runner)
         frames_of = stream.EpisodeInputs(dataset, roles, config, latent)  # latent: {ep: [T, D]}
@@ -267,7 +264,7 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
             with staged_directory(output_root, overwrite=overwrite) as staging:
                 stream.write_parallel(runner, factory, dataset, staging, output_repo_id, features,
                                       [(ep, keep) for ep, keep, _ in plan], robot_type=dataset.meta.robot_type,
-                                      progress=progress)
+                                      progress=progress, videos=videos if video_keys else None)
                 publish(staging)
 
     if push_to_hub:

@@ -327,9 +327,10 @@ def _write_job(inputs: EpisodeInputs, item) -> list[dict]:
 
 
 def write_parallel(engine, factory, dataset, staging: Path, repo_id: str, features: dict, plan, *,
-                   part: int | None = None, robot_type=None, progress: bool = True) -> None:
+                   part: int | None = None, robot_type=None, progress: bool = True, videos=None) -> None:
     """The curated frames of `plan` [(source episode, keep)] as a LeRobotDataset at `staging`, written in parts
-    of `part` episodes on `engine` (datasets.parallel_writer)."""
+    of `part` episodes on `engine` (datasets.parallel_writer). videos: `videos(staging)` writes the video files
+    (video_cut.write_kept_videos, here) and returns one entry per curated episode."""
     from tqdm import tqdm
 
     from lerobot_fork.datasets.episode_reader import episodes_column
@@ -343,7 +344,7 @@ def write_parallel(engine, factory, dataset, staging: Path, repo_id: str, featur
     for k, a in enumerate(range(0, len(plan), part)):
         items.append((str(staging), layout, k, plan[a:a + part], a, first_index))
         first_index += sum(keep for _, keep in plan[a:a + part])
-    finisher = Finisher(staging, meta)
+    finisher = Finisher(staging, meta, None if videos is None else list(videos(staging)))
     with tqdm(total=len(plan), desc="write", unit="episode", disable=not progress) as bar:
         for result in engine.imap(factory, _write_job, items, desc="write"):  # in part order
             finisher.add(result)

@@ -7,7 +7,8 @@ each part writes its own data file (chunk k // chunks_size, file k % chunks_size
 renames it when complete, so a part that runs again (a retried task) replaces its file whole. `Finisher` then
 writes meta/episodes, info.json and stats.json with lerobot's functions, folding the per-episode stats in
 episode order as the sequential writer does: every frame and stats.json equal the sequential writer's, only
-the split into data files differs.
+the split into data files differs. Video files are not parts: the caller cuts them (`video_cut`, one process)
+and hands their per-episode metadata and stats to the Finisher, which puts them where the sequential writer does.
 """
 
 from __future__ import annotations
@@ -48,17 +49,19 @@ class Layout:
 
 def prepare(staging: Path, repo_id: str, fps: int, features: dict, tasks, *, robot_type=None):
     """Create the dataset's metadata at `staging` (lerobot's `LeRobotDatasetMetadata.create`, tasks in the order
-    given) and return (meta, Layout) for the parts."""
+    given) and return (meta, Layout) for the parts. Video features are declared here, their files made by the
+    caller (`Finisher(videos=)` takes their per-episode metadata); the parts write the other features."""
     features = _checked_features(features)
-    if any(ft["dtype"] == "video" for ft in features.values()):
-        raise ForkError("the parallel writer writes frame data only (no video features)")
+    video_keys = [k for k, ft in features.items() if ft["dtype"] == "video"]
     meta = LeRobotDatasetMetadata.create(repo_id, fps=fps, features=features, robot_type=robot_type, root=staging,
-                                         use_videos=False)
+                                         use_videos=bool(video_keys))
     tasks = list(dict.fromkeys(tasks))
     if not tasks:
         raise ForkError("no episodes to write", file=staging)
     meta.save_episode_tasks(tasks)
-    layout = Layout(features, dict(meta.features), int(fps), meta.data_path, int(meta.chunks_size), tuple(tasks))
+    array_features = {k: ft for k, ft in features.items() if k not in video_keys}
+    layout = Layout(array_features, dict(meta.features), int(fps), meta.data_path, int(meta.chunks_size),
+                    tuple(tasks))
     return meta, layout
 
 
@@ -103,8 +106,8 @@ class Finisher:
     order (`add`, as the parts' results arrive, so the driver folds stats while the workers still write), then
     written by `close`."""
 
-    def __init__(self, staging: Path, meta):
-        self.staging, self.meta = Path(staging), meta
+    def __init__(self, staging: Path, meta, videos=None):
+        self.staging, self.meta, self.videos = Path(staging), meta, videos  # videos: one EpisodeVideos per episode
         self._episodes = _EpisodeMetaFiles(self.staging, meta)
         self._stats, self._example, self._next, self._frames = StatsFold(), None, 0, 0
 
@@ -113,8 +116,15 @@ class Finisher:
             if row["episode_index"] != self._next:
                 raise ForkError(f"the parts do not hold episodes 0..N-1 in order: episode {row['episode_index']} "
                                 f"where {self._next} was due", file=self.staging)
-            stats = self._example = row["stats"]
-            self._episodes.append({k: v for k, v in row.items() if k != "stats"} | flatten_dict({"stats": stats}))
+            stats, fields = row["stats"], {k: v for k, v in row.items() if k != "stats"}
+            if self.videos is not None:  # as the sequential writer: video fields after the data placement
+                if self._next >= len(self.videos):
+                    raise ForkError(f"videos made for {len(self.videos)} episodes only", episode=self._next)
+                fields |= dict(self.videos[self._next].meta)
+                merged = {**stats, **self.videos[self._next].stats}
+                stats = {k: merged[k] for k in self.meta.features if k in merged}  # feature order, as lerobot's
+            self._example = stats
+            self._episodes.append(fields | flatten_dict({"stats": stats}))
             self._stats.add(stats)
             self._next += 1
             self._frames = int(row["dataset_to_index"])
