@@ -182,9 +182,10 @@ class StatsFold:
     """lerobot's running fold of per-episode stats, `acc = s if acc is None else aggregate_stats([acc, s])`
     (as `LeRobotDatasetMetadata.save_episode` does), bit-identical, at a fraction of its cost.
 
-    Why: `aggregate_stats` validates, stacks and reduces every statistic of every feature from Python: about 1 ms
-    per episode for a low-dim dataset, measured, i.e. 20 s of a 20,000-episode write, all of it on the process
-    that writes the metadata (the Ray engine's driver, which shares the cores with the workers). Its arithmetic
+    Why: `aggregate_stats` validates, stacks and reduces every statistic of every feature from Python, about a
+    millisecond per episode for a low-dim dataset (`benchmarks/bench_stats_fold.py`), i.e. tens of seconds of a
+    20,000-episode write, all of it on the process that writes the metadata (the Ray engine's driver, which
+    shares the cores with the workers). Its arithmetic
     on two stacked rows is elementwise (a two-row sum is one addition, a two-row min one `np.minimum`), so it
     can run on each statistic of all features at once, flattened and concatenated per group of features whose
     statistics have the same dtypes, in the same dtypes and the same order of operations. The first folds go
