@@ -94,7 +94,11 @@ class RayEngine(_Engine):
             self._stop_actors()
             n = self.workers
             if gpus:
-                n = max(1, min(n, int(ray.cluster_resources().get("GPU", 0) // gpus)))
+                have = ray.cluster_resources().get("GPU", 0)
+                if have < gpus:
+                    raise ForkError(f"the Ray cluster has {have:g} GPUs; this pass asks for {gpus:g} per worker "
+                                    "(--device cuda): add GPU nodes or use --device cpu", key="device")
+                n = min(n, int(have // gpus))
             worker = ray.remote(num_cpus=1, num_gpus=gpus, max_restarts=-1, max_task_retries=-1)(CurateWorker)
             self._actors, self._factory = [worker.remote(factory) for _ in range(n)], key
         return self._actors
