@@ -192,3 +192,11 @@ def test_ray_curates_a_video_dataset_as_the_local_engine_does(cluster, tmp_path,
         assert list(ds_a.meta.episodes[col]) == list(ds_b.meta.episodes[col]), col
     item_a, item_b = ds_a[len(ds_a) - 1], ds_b[len(ds_b) - 1]  # the last frame, decoded from the cut video
     np.testing.assert_array_equal(item_a["observation.images.top"].numpy(), item_b["observation.images.top"].numpy())
+
+
+def test_a_gpu_pass_on_a_cluster_without_gpus_is_a_clear_error(cluster):
+    from lerobot_fork.curation.engines import RayEngine
+    from lerobot_fork.errors import ForkError
+
+    with RayEngine() as engine, pytest.raises(ForkError, match="0 GPUs"):
+        list(engine.imap(dict, lambda context, item: item, [1], gpus=1))
