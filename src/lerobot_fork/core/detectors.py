@@ -28,8 +28,9 @@ class Detector:
 
 
 def _calibrate_auto(successes, config: AutoConfig, continuous_actions, discrete_actions) -> Calibration:
-    width = successes[0][1].shape[1] if successes else 0
-    cont, disc = action_columns(continuous_actions, discrete_actions, width)
+    if len(successes) < 2:
+        return calibrate(successes, (), (), config)  # its error: too few successes
+    cont, disc = action_columns(continuous_actions, discrete_actions, successes[0][1].shape[1])
     return calibrate(successes, cont, disc, config)
 
 

@@ -181,7 +181,7 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
                                 "--on-bad-pair skip to list such pairs in the report instead", file=root, episode=f)
         if not usable:
             raise ForkError("no usable success/failure pair", file=root)
-        successes = stream.read_episodes(runner, factory, frames_of, calibrate_on)  # auto's null (else none)
+        successes = stream.read_episodes(runner, factory, calibrate_on)  # auto's null (else none)
         forks, report_forks, calibration = stream.mine_in_batches(usable, frames_of, miner, successes,
                                                                   progress=progress, engine=runner, factory=factory,
                                                                   roles=roles)

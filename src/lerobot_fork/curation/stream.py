@@ -309,7 +309,7 @@ def _read_job(inputs: EpisodeInputs, episodes) -> list:
     return [inputs(e) for e in episodes]
 
 
-def read_episodes(engine, factory, inputs: EpisodeInputs, episodes, part: int = 100) -> list:
+def read_episodes(engine, factory, episodes, part: int = 100) -> list:
     """[(obs, act)] of `episodes` (what the miner reads), in order, read in parts of `part` on `engine`."""
     from lerobot_fork.curation.engines import chunks
 
