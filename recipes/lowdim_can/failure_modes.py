@@ -1,9 +1,8 @@
 """What the sweep's failed rollouts did with the can: roll finished runs' final policies out again on the
 sweep's own rollout seeds, with traces, and record each failure's kind in a results folder.
 
-    python recipes/lowdim_can/failure_modes.py --sweep outputs/sweep_data_eff_m2 \
-        --root outputs/ds/operator_mixed_s23 --train-pairs 20 --split-seeds 0 \
-        recipes/lowdim_can/results/2026-12-18_cpu_data_efficiency
+    python recipes/lowdim_can/failure_modes.py recipes/lowdim_can/results/2026-12-18_cpu_data_efficiency \
+        --sweep outputs/sweep_data_eff_m2 --root outputs/ds/operator_mixed_s23 --train-pairs 20 --split-seeds 0
 
 Writes RESULTS/failure_modes/runs/<run_id>.json (per rollout: outcome, kind, can measures; provenance) and .npz
 (float16 traces of the can position and the gripper-to-can distance), one run at a time, skipping runs already
