@@ -152,7 +152,7 @@ def test_ray_mines_latents_encoded_by_its_workers_as_the_local_engine_does(clust
     local = curate("local/visual_pairs", roots["a"], "local/a", tmp_path / "a", config, progress=False)
     far = curate("local/visual_pairs", roots["b"], "local/b", tmp_path / "b", config, progress=False, engine="ray")
     (za,), (zb,) = (list(LatentCache.beside(r).directory.glob("*.npz")) for r in roots.values())
-    assert za.name == zb.name and len(np.load(zb).files) == 6  # the same cache entry, every episode
+    assert len(np.load(za).files) == len(np.load(zb).files) == 6  # every episode cached (keys differ: by root)
     with np.load(za) as a, np.load(zb) as b:  # batches differ (one episode per job): float tolerance, not bits
         for key in a.files:
             np.testing.assert_allclose(a[key], b[key], rtol=1e-5, atol=1e-6, err_msg=key)

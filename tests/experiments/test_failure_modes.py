@@ -40,7 +40,10 @@ def test_each_kind_follows_from_what_the_can_did():
     assert failure_kind(_episode(still, reach=[0.2, 0.1, 0.05, 0.04]), False) == "not reached"
     assert failure_kind(_episode(still, reach=[0.2, 0.1, 0.01, 0.04]), False) == "reached, not lifted"
     assert failure_kind(_episode([0.83, 0.9, 0.95, 0.84]), False) == "dropped"
-    assert failure_kind(_episode([0.83, 0.9, 0.95, 0.95]), False) == "held at the horizon"
+    assert failure_kind(_episode([0.83, 0.9, 0.95, 0.95], reach=[0.2, 0.01, 0.01, 0.02]), False) == \
+        "held at the horizon"
+    assert failure_kind(_episode([0.83, 0.9, 0.95, 0.95], reach=[0.2, 0.01, 0.01, 0.2]), False) == \
+        "set down off target"
     # a can pushed off the table left the workspace, however little it was lifted
     assert failure_kind(_episode([0.83, 0.83, 0.7, 0.6], xy=pushed), False) == "left the workspace"
     assert set(COARSE) == set(KINDS)

@@ -9,10 +9,13 @@ kinds, decided in this order on the whole episode:
     not reached          never lifted and the gripper never came within REACH of the can
     reached, not lifted  the gripper came close, the can stayed put (missed or abandoned grasp, hesitation)
     dropped              lifted, back down by the end (fell back, or let go outside the target)
-    held at the horizon  lifted and still up when the episode ran out
+    set down off target  lifted, let go, and resting above its start height (on a bin wall or divider)
+    held at the horizon  lifted, still up and still in the gripper when the episode ran out
 
-The first three are `monitor_eval`'s coarser "never lifted" (`COARSE`). Thresholds are the Can task's geometry
-(a 4 cm lift is the scripted generator's own lift test), for this analysis only, not defaults of any detector.
+`COARSE` maps them onto `monitor_eval`'s four kinds (the first three are its "never lifted", the last two its
+"held at the horizon"). Thresholds are the Can task's geometry (a 4 cm lift is the scripted generator's own lift
+test), for this analysis only, not defaults of any detector. Kinds are computed from an episode's measures
+(`can_measures`), which the records keep, so `read_records` sorts recorded episodes by the rule as it is now.
 """
 
 from __future__ import annotations
@@ -32,36 +35,46 @@ CAN_Z = 9
 LIFT = 0.04  # m above its initial height: the can is off the table
 PUSH = 0.03  # m the can's centre moved on the table (it is 6.6 cm wide): pushed, not resting
 REACH = 0.03  # m between the can's centre and the gripper's: within grasping distance
+HOLD = 0.06  # m: a can whose centre is farther from the gripper than this is not in its fingers
 
-KINDS = ("left the workspace", "pushed", "not reached", "reached, not lifted", "dropped", "held at the horizon")
+KINDS = ("left the workspace", "pushed", "not reached", "reached, not lifted", "dropped", "set down off target",
+         "held at the horizon")
 COARSE = {"left the workspace": "left the workspace", "pushed": "never lifted", "not reached": "never lifted",
-          "reached, not lifted": "never lifted", "dropped": "dropped", "held at the horizon": "held at the horizon"}
+          "reached, not lifted": "never lifted", "dropped": "dropped", "set down off target": "held at the horizon",
+          "held at the horizon": "held at the horizon"}
 
 
 def can_measures(env_state: np.ndarray) -> dict[str, float]:
     """Summary of one episode's can from its environment_state [T, 14]: highest lift above the start, largest
-    horizontal move from the start, closest gripper approach, lowest height, final lift (all in metres)."""
+    horizontal move from the start, closest gripper approach, lowest height, final lift and final gripper
+    distance (all in metres)."""
     x = np.asarray(env_state, np.float64)
     can = x[:, CAN_POS]
     lift = can[:, 2] - can[0, 2]
+    reach = np.linalg.norm(x[:, CAN_TO_EEF], axis=1)
     return {"max_lift": float(lift.max()), "final_lift": float(lift[-1]),
             "max_push": float(np.linalg.norm(can[:, :2] - can[0, :2], axis=1).max()),
-            "min_reach": float(np.linalg.norm(x[:, CAN_TO_EEF], axis=1).min()),
-            "min_z": float(can[:, 2].min())}
+            "min_reach": float(reach.min()), "min_z": float(can[:, 2].min()), "final_reach": float(reach[-1])}
 
 
 def failure_kind(env_state: np.ndarray, success: bool) -> str | None:
     """The kind (see the module doc) of a failed episode; None for a success."""
+    return kind_of(can_measures(env_state), success)
+
+
+def kind_of(m: dict, success: bool) -> str | None:
+    """The kind from an episode's `can_measures`; None for a success."""
     if success:
         return None
-    m = can_measures(env_state)
     if m["min_z"] < CAN_GONE_Z:
         return "left the workspace"
     if m["max_lift"] < LIFT:
         if m["max_push"] > PUSH:
             return "pushed"
         return "not reached" if m["min_reach"] > REACH else "reached, not lifted"
-    return "held at the horizon" if m["final_lift"] >= LIFT else "dropped"
+    if m["final_lift"] < LIFT:
+        return "dropped"
+    return "held at the horizon" if m["final_reach"] <= HOLD else "set down off target"
 
 
 def kind_fractions(episodes, by: list[str]):
@@ -145,19 +158,23 @@ def record_run(sweep: str | Path, root: str | Path | None, run_id: str, out: str
 
 
 def read_records(folder: str | Path):
-    """(episodes frame: one row per recorded rollout with its run's method, split seed and train pairs;
-    {(run_id, seed): {trace key: array}}) from folder/runs/*.json and .npz."""
+    """(episodes frame: one row per recorded rollout with its run's method, split seed and train pairs, its kind
+    sorted from its measures by `kind_of`; {(run_id, seed): {trace key: array}}) from folder/runs/*.json and .npz."""
     import pandas as pd
 
     rows, traces = [], {}
     for path in sorted(Path(folder, "runs").glob("*.json")):
         rec = json.loads(path.read_text())
         meta = {k: rec[k] for k in ("run_id", "method", "split_seed", "train_pairs")}
-        rows += [{**meta, **r} for r in rec["episodes"]]
         with np.load(path.with_suffix(".npz")) as data:
             for key in data.files:
                 seed, name = key.split("/")
                 traces.setdefault((rec["run_id"], int(seed)), {})[name] = data[key].astype(np.float64)
+        for r in rec["episodes"]:
+            m = dict(r)
+            if "final_reach" not in m:  # records made before it was measured: from the float16 trace
+                m["final_reach"] = float(traces[(rec["run_id"], int(r["seed"]))]["reach"][-1])
+            rows.append({**meta, **m, "kind": kind_of(m, bool(r["success"]))})  # the rule as it is now
     return pd.DataFrame(rows), traces
 
 

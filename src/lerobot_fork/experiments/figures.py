@@ -65,6 +65,10 @@ def plot_learning_curve(curves, path: Path):
     _save(fig, path)
 
 
+_KIND_COLORS = {"left the workspace": "C3", "pushed": "C1", "not reached": "C4", "reached, not lifted": "C5",
+                "dropped": "C0", "set down off target": "C6", "held at the horizon": "C8"}  # failure kinds (experiments.failure_modes)
+
+
 def plot_failure_kinds(episodes, path: Path):
     """Stacked bars per method (one panel per train-pair count): success and each failure kind as fractions of
     all rollouts (`experiments.failure_modes`)."""
@@ -73,7 +77,7 @@ def plot_failure_kinds(episodes, path: Path):
     table = kind_fractions(episodes, ["train_pairs", "method"])
     counts = sorted(table.train_pairs.unique())
     fig, axes = plt.subplots(1, len(counts), figsize=(5.2 * len(counts), 3.6), squeeze=False)
-    colors = ["C2", *(f"C{k}" for k in (3, 1, 4, 5, 0, 7))]
+    colors = ["C2", *(_KIND_COLORS[k] for k in KINDS)]
     for ax, n in zip(axes[0], counts, strict=True):
         sub = table[table.train_pairs == n]
         share = sub.failures / sub.rollouts
@@ -95,30 +99,38 @@ def plot_failure_kinds(episodes, path: Path):
 
 
 def plot_failure_traces(data, path: Path):
-    """Can height above its start against the step, one panel per method and train-pair count: failures
-    coloured by kind, successes in grey."""
-    from lerobot_fork.experiments.failure_modes import KINDS
-
+    """Per method (rows) and train-pair count: the can's height above its start and the gripper's distance to the
+    can against the step, failures coloured by kind, successes in light grey; panels without records are blank."""
     episodes, traces = data
     methods = list(dict.fromkeys(episodes.method))
     counts = sorted(episodes.train_pairs.unique())
-    fig, axes = plt.subplots(len(methods), len(counts), figsize=(4.2 * len(counts), 1.8 * len(methods) + 0.6),
-                             squeeze=False, sharex=True, sharey=True)
-    colors = {kind: f"C{k}" for kind, k in zip(KINDS, (3, 1, 4, 5, 0, 7), strict=True)}
+    fig, axes = plt.subplots(len(methods), 2 * len(counts), figsize=(3.4 * 2 * len(counts), 1.7 * len(methods) + 0.7),
+                             squeeze=False, sharex=True)
+    colors = _KIND_COLORS
     for i, m in enumerate(methods):
         for j, n in enumerate(counts):
-            ax = axes[i][j]
-            for row in episodes[(episodes.method == m) & (episodes.train_pairs == n)].itertuples():
-                z = traces[(row.run_id, row.seed)]["can_pos"][:, 2]
-                ok = bool(row.success)
-                ax.plot(z - z[0], lw=0.5 if ok else 0.9, alpha=0.35 if ok else 0.8,
-                        color="0.6" if ok else colors[row.kind])
-            ax.set_title(f"{m}, {n} pairs", fontsize=8)
-            if j == 0:
-                ax.set_ylabel("can lift (m)", fontsize=8)
+            lift_ax, reach_ax = axes[i][2 * j], axes[i][2 * j + 1]
+            rows = list(episodes[(episodes.method == m) & (episodes.train_pairs == n)].itertuples())
+            if not rows:
+                lift_ax.axis("off")
+                reach_ax.axis("off")
+                continue
+            for row in rows:
+                trace, ok = traces[(row.run_id, row.seed)], bool(row.success)
+                style = {"lw": 0.5, "alpha": 0.3, "color": "0.7"} if ok else {"lw": 0.9, "alpha": 0.8,
+                                                                              "color": colors[row.kind]}
+                z = trace["can_pos"][:, 2]
+                lift_ax.plot(z - z[0], **style)
+                reach_ax.plot(trace["reach"], **style)
+            lift_ax.set_title(f"{m}, {n} pairs: can lift (m)", fontsize=7)
+            reach_ax.set_title(f"{m}, {n} pairs: gripper to can (m)", fontsize=7)
+            reach_ax.set_ylim(0, 0.5)
+            for ax in (lift_ax, reach_ax):
+                ax.tick_params(labelsize=7)
     for ax in axes[-1]:
-        ax.set_xlabel("step")
-    handles = [plt.Line2D([], [], color="0.6", label="success")] + [
+        ax.set_xlabel("step", fontsize=8)
+    handles = [plt.Line2D([], [], color="0.7", label="success")] + [
         plt.Line2D([], [], color=c, label=k) for k, c in colors.items()]
-    fig.legend(handles=handles, fontsize=7, frameon=False, loc="upper center", ncol=4)
-    _save(fig, path, rect=(0, 0, 1, 1 - 0.5 / (1.8 * len(methods) + 0.6)))
+    fig.legend(handles=handles, fontsize=7, frameon=False, loc="upper center", ncol=7)
+    _save(fig, path, rect=(0, 0, 1, 1 - 0.4 / (1.7 * len(methods) + 0.7)))
+
