@@ -103,7 +103,7 @@ def test_recorded_rollouts_reproduce_the_sweep_record_and_a_different_outcome_st
     assert len(episodes) == 4 and set(episodes.method) == {"A", "B"}
     assert (~episodes.success).all() and set(episodes.kind) <= set(KINDS)
     assert traces[("n3_s0_A", 7)]["can_pos"].shape == (horizon + 1, 3)
-    assert "| 3 | A | 0 |" in failure_modes_markdown(episodes)
+    assert "| 3 | 0 | A | 2 | 0.000 |" in failure_modes_markdown(episodes)
     plot_failure_kinds(episodes, tmp_path / "k.png")
     plot_failure_traces((episodes, traces), tmp_path / "t.png")
     assert (tmp_path / "k.png").stat().st_size > 0 and (tmp_path / "t.png").stat().st_size > 0

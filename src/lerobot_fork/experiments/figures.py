@@ -70,11 +70,11 @@ _KIND_COLORS = {"left the workspace": "C3", "pushed": "C1", "not reached": "C4",
 
 
 def plot_failure_kinds(episodes, path: Path):
-    """Stacked bars per method (one panel per train-pair count): success and each failure kind as fractions of
-    all rollouts (`experiments.failure_modes`)."""
+    """Stacked bars per run (method and split seed; one panel per train-pair count): success and each failure kind
+    as fractions of its rollouts (`experiments.failure_modes`)."""
     from lerobot_fork.experiments.failure_modes import KINDS, kind_fractions
 
-    table = kind_fractions(episodes, ["train_pairs", "method"])
+    table = kind_fractions(episodes.sort_values("split_seed", kind="stable"), ["train_pairs", "method", "split_seed"])
     counts = sorted(table.train_pairs.unique())
     fig, axes = plt.subplots(1, len(counts), figsize=(5.2 * len(counts), 3.6), squeeze=False)
     colors = ["C2", *(_KIND_COLORS[k] for k in KINDS)]
@@ -88,7 +88,8 @@ def plot_failure_kinds(episodes, path: Path):
             width = sub[kind] * share
             ax.barh(y, width, left=left, color=colors[k + 1], label=kind)
             left = left + width
-        ax.set_yticks(y, [f"{m} ({r})" for m, r in zip(sub.method, sub.rollouts, strict=True)], fontsize=8)
+        ax.set_yticks(y, [f"{m}, seed {k} ({r})" for m, k, r in zip(sub.method, sub.split_seed, sub.rollouts,
+                                                                    strict=True)], fontsize=8)
         ax.invert_yaxis()
         ax.set_xlim(0, 1)
         ax.set_xlabel("fraction of rollouts")
@@ -99,38 +100,28 @@ def plot_failure_kinds(episodes, path: Path):
 
 
 def plot_failure_traces(data, path: Path):
-    """Per method (rows) and train-pair count: the can's height above its start and the gripper's distance to the
-    can against the step, failures coloured by kind, successes in light grey; panels without records are blank."""
+    """One row per recorded run: the can's height above its start and the gripper's distance to the can against
+    the step, failures coloured by kind, successes in light grey."""
     episodes, traces = data
-    methods = list(dict.fromkeys(episodes.method))
-    counts = sorted(episodes.train_pairs.unique())
-    fig, axes = plt.subplots(len(methods), 2 * len(counts), figsize=(3.4 * 2 * len(counts), 1.7 * len(methods) + 0.7),
-                             squeeze=False, sharex=True)
-    colors = _KIND_COLORS
-    for i, m in enumerate(methods):
-        for j, n in enumerate(counts):
-            lift_ax, reach_ax = axes[i][2 * j], axes[i][2 * j + 1]
-            rows = list(episodes[(episodes.method == m) & (episodes.train_pairs == n)].itertuples())
-            if not rows:
-                lift_ax.axis("off")
-                reach_ax.axis("off")
-                continue
-            for row in rows:
-                trace, ok = traces[(row.run_id, row.seed)], bool(row.success)
-                style = {"lw": 0.5, "alpha": 0.3, "color": "0.7"} if ok else {"lw": 0.9, "alpha": 0.8,
-                                                                              "color": colors[row.kind]}
-                z = trace["can_pos"][:, 2]
-                lift_ax.plot(z - z[0], **style)
-                reach_ax.plot(trace["reach"], **style)
-            lift_ax.set_title(f"{m}, {n} pairs: can lift (m)", fontsize=7)
-            reach_ax.set_title(f"{m}, {n} pairs: gripper to can (m)", fontsize=7)
-            reach_ax.set_ylim(0, 0.5)
-            for ax in (lift_ax, reach_ax):
-                ax.tick_params(labelsize=7)
+    runs = episodes.sort_values(["train_pairs", "split_seed"], kind="stable").drop_duplicates("run_id")
+    fig, axes = plt.subplots(len(runs), 2, figsize=(9, 1.6 * len(runs) + 0.7), squeeze=False, sharex=True)
+    for (lift_ax, reach_ax), run in zip(axes, runs.itertuples(), strict=True):
+        for row in episodes[episodes.run_id == run.run_id].itertuples():
+            trace, ok = traces[(row.run_id, row.seed)], bool(row.success)
+            style = {"lw": 0.5, "alpha": 0.3, "color": "0.7"} if ok else {"lw": 0.9, "alpha": 0.8,
+                                                                          "color": _KIND_COLORS[row.kind]}
+            z = trace["can_pos"][:, 2]
+            lift_ax.plot(z - z[0], **style)
+            reach_ax.plot(trace["reach"], **style)
+        name = f"{run.method}, {run.train_pairs} pairs, split seed {run.split_seed}"
+        lift_ax.set_title(f"{name}: can lift (m)", fontsize=7)
+        reach_ax.set_title(f"{name}: gripper to can (m)", fontsize=7)
+        reach_ax.set_ylim(0, 0.5)
+        for ax in (lift_ax, reach_ax):
+            ax.tick_params(labelsize=7)
     for ax in axes[-1]:
         ax.set_xlabel("step", fontsize=8)
     handles = [plt.Line2D([], [], color="0.7", label="success")] + [
-        plt.Line2D([], [], color=c, label=k) for k, c in colors.items()]
-    fig.legend(handles=handles, fontsize=7, frameon=False, loc="upper center", ncol=7)
-    _save(fig, path, rect=(0, 0, 1, 1 - 0.4 / (1.7 * len(methods) + 0.7)))
-
+        plt.Line2D([], [], color=c, label=k) for k, c in _KIND_COLORS.items()]
+    fig.legend(handles=handles, fontsize=7, frameon=False, loc="upper center", ncol=4)
+    _save(fig, path, rect=(0, 0, 1, 1 - 0.6 / (1.6 * len(runs) + 0.7)))
