@@ -153,6 +153,31 @@ def write_plain_lerobot_dataset(root: Path, repo_id: str = "local/plain", pairs:
     return out
 
 
+def save_untrained_policy(path: Path, seed: int = 0) -> Path:
+    """An untrained bc_rnn_gmm for the robosuite Can env's observations (state 9, environment state 14, action 7),
+    saved with its processors at `path` as lerobot-train saves a checkpoint's pretrained_model."""
+    import torch
+    from lerobot.configs import FeatureType, PolicyFeature
+    from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
+
+    from lerobot_fork.policies.bc_rnn_gmm import (
+        BCRNNGMMConfig,
+        BCRNNGMMPolicy,
+        make_bc_rnn_gmm_pre_post_processors,
+    )
+
+    torch.manual_seed(seed)
+    policy = BCRNNGMMPolicy(BCRNNGMMConfig(
+        device="cpu", rnn_hidden_dim=8, num_modes=2,
+        input_features={OBS_STATE: PolicyFeature(FeatureType.STATE, (9,)),
+                        OBS_ENV_STATE: PolicyFeature(FeatureType.ENV, (14,))},
+        output_features={ACTION: PolicyFeature(FeatureType.ACTION, (7,))}))
+    policy.save_pretrained(path)
+    for proc in make_bc_rnn_gmm_pre_post_processors(policy.config):
+        proc.save_pretrained(path)
+    return Path(path)
+
+
 def _point_attempt(s0, obj, length, fork, rng):
     """States [T, 3] and actions [T, 3] of a point gripper moving toward `obj` (closing when near); after
     `fork` = (step, turn) it heads off at an angle `turn` (radians) instead."""

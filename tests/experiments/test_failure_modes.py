@@ -3,7 +3,6 @@ from dataclasses import asdict
 
 import numpy as np
 import pytest
-import torch
 
 from lerobot_fork.errors import ForkError
 from lerobot_fork.experiments.failure_modes import (
@@ -60,38 +59,17 @@ def test_kind_fractions_count_failures_only_and_keep_every_kind():
     assert table.loc["b", "failures"] == 0 and table.loc["b", list(KINDS)].sum() == 0
 
 
-def _policy_dir(path, seed):
-    from lerobot.configs import FeatureType, PolicyFeature
-    from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
-
-    from lerobot_fork.policies.bc_rnn_gmm import (
-        BCRNNGMMConfig,
-        BCRNNGMMPolicy,
-        make_bc_rnn_gmm_pre_post_processors,
-    )
-
-    torch.manual_seed(seed)
-    policy = BCRNNGMMPolicy(BCRNNGMMConfig(
-        device="cpu", rnn_hidden_dim=8, num_modes=2,
-        input_features={OBS_STATE: PolicyFeature(FeatureType.STATE, (9,)),
-                        OBS_ENV_STATE: PolicyFeature(FeatureType.ENV, (14,))},
-        output_features={ACTION: PolicyFeature(FeatureType.ACTION, (7,))}))
-    policy.save_pretrained(path)
-    for proc in make_bc_rnn_gmm_pre_post_processors(policy.config):
-        proc.save_pretrained(path)
-    return path
-
-
 @pytest.mark.slow
 def test_recorded_rollouts_reproduce_the_sweep_record_and_a_different_outcome_stops(tmp_path):
     from lerobot_fork.envs.configs import RobosuiteCanEnvConfig
     from lerobot_fork.experiments.figures import plot_failure_kinds, plot_failure_traces
     from lerobot_fork.rollout import run_rollouts
+    from lerobot_fork.testing import save_untrained_policy
 
     sweep, horizon, seeds = tmp_path / "sweep", 10, [7, 8]
     for k, m in enumerate(("A", "B")):
         run = sweep / "runs" / f"n3_s0_{m}"
-        policy = _policy_dir(run / "train" / "checkpoints" / "000004" / "pretrained_model", k)
+        policy = save_untrained_policy(run / "train" / "checkpoints" / "000004" / "pretrained_model", k)
         eps = run_rollouts(policy, seeds, RobosuiteCanEnvConfig(episode_length=horizon))
         (run / "result.json").write_text(json.dumps({
             "method": m, "split_seed": 0, "train_pairs": 3, "rollout_seeds": [7, 8], "success": 0.0,

@@ -5,7 +5,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
 
 from lerobot_fork.data import CAN_PAIRED_SAMPLE
 from lerobot_fork.experiments.monitor_eval import (
@@ -23,27 +22,11 @@ REPO = Path(__file__).resolve().parents[2]
 def _fake_sweep(root: Path, sweep: Path, methods) -> None:
     """A sweep folder as recipes/lowdim_can/sweep.py leaves it: each run's final checkpoint (here an untrained
     bc_rnn_gmm) and the CoP run's curated metadata with its truncation table."""
-    from lerobot.configs import FeatureType, PolicyFeature
-    from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
-
     from lerobot_fork.curation.curate import CurateConfig, curate
-    from lerobot_fork.policies.bc_rnn_gmm import (
-        BCRNNGMMConfig,
-        BCRNNGMMPolicy,
-        make_bc_rnn_gmm_pre_post_processors,
-    )
+    from lerobot_fork.testing import save_untrained_policy
 
     for k, m in enumerate(methods):
-        torch.manual_seed(k)
-        policy = BCRNNGMMPolicy(BCRNNGMMConfig(
-            device="cpu", rnn_hidden_dim=8, num_modes=2,
-            input_features={OBS_STATE: PolicyFeature(FeatureType.STATE, (9,)),
-                            OBS_ENV_STATE: PolicyFeature(FeatureType.ENV, (14,))},
-            output_features={ACTION: PolicyFeature(FeatureType.ACTION, (7,))}))
-        path = sweep / "runs" / f"n3_s0_{m}" / "train" / "checkpoints" / "000004" / "pretrained_model"
-        policy.save_pretrained(path)
-        for proc in make_bc_rnn_gmm_pre_post_processors(policy.config):
-            proc.save_pretrained(path)
+        save_untrained_policy(sweep / "runs" / f"n3_s0_{m}" / "train" / "checkpoints" / "000004" / "pretrained_model", k)
     curate("local/can_sample", root, "local/n3_s0_CoP-prefix", sweep / "runs" / "n3_s0_CoP-prefix" / "data",
            CurateConfig(rule="cop_prefix", train_pairs=(0, 1, 2), seed=0), report=False, progress=False)
 
