@@ -102,9 +102,9 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
     converter's) are one line each in summary["warnings"], the report and meta/lerobot_fork_curation.json.
 
     engine: where the reading, mining and writing run (curation.engines): "local" (this process, memory bounded
-    by one batch of pairs, curation.stream) or "ray" (Ray Data at `ray_address`, None = a local cluster, with
-    `workers` actors); both give the same truncation table, metadata and frames (the ray engine splits the
-    curated frames into other data files)."""
+    by one batch of pairs, curation.stream) or "ray" (a pool of Ray actors on the cluster at `ray_address`, None =
+    a local cluster, with `workers` actors); both give the same truncation table, metadata and frames (the ray
+    engine splits the curated frames into other data files; latents agree to float tolerance)."""
 
     from lerobot_fork.curation.engines import make_engine
     from lerobot_fork.curation.labels import episode_labels, flag_features

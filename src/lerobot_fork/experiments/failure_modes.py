@@ -136,8 +136,9 @@ def record_run(sweep: str | Path, root: str | Path | None, run_id: str, out: str
             raise ForkError(f"seed {result.seed}: success {result.success} / digest {result.final_digest[:12]}, "
                             f"the sweep recorded {ref['success']} / {ref['final_digest'][:12]}", file=rec_path)
         env_state = trace["obs"]["environment_state"]
+        measures = can_measures(env_state)
         rows.append({"seed": result.seed, "success": result.success, "steps": result.steps,
-                     "kind": failure_kind(env_state, result.success), **can_measures(env_state)})
+                     "kind": kind_of(measures, result.success), **measures})
         arrays[f"{result.seed}/can_pos"] = np.asarray(env_state[:, CAN_POS], np.float16)
         arrays[f"{result.seed}/reach"] = np.linalg.norm(env_state[:, CAN_TO_EEF], axis=1).astype(np.float16)
     record = {"run_id": run_id, "method": rec["method"], "split_seed": rec["split_seed"],
