@@ -165,17 +165,30 @@ def test_ray_mines_latents_encoded_by_its_workers_as_the_local_engine_does(clust
 
 
 def test_ray_curates_a_video_dataset_as_the_local_engine_does(cluster, tmp_path, monkeypatch):
-    """Video features on Ray: the data parts on the workers, the videos cut once (video_cut), their metadata
-    and stats in meta/episodes and stats.json exactly where the local engine puts them."""
+    """Video features on Ray: the data parts and the video files (one job per source mp4) on the workers, their
+    metadata and stats in meta/episodes and stats.json exactly where the local engine puts them."""
     from lerobot_fork.testing import write_plain_lerobot_dataset
 
     monkeypatch.setattr(stream, "WRITE_PART", 2)  # several data files
+    from lerobot_fork.curation.engines import RayEngine
+
+    sent = []  # (job, items) given to the Ray actor pool
+    imap = RayEngine.imap
+
+    def recorded_imap(self, factory, fn, items, **kw):
+        items = list(items)
+        sent.append((fn, items))
+        return imap(self, factory, fn, items, **kw)
+
+    monkeypatch.setattr(RayEngine, "imap", recorded_imap)
     root = tmp_path / "src"
-    write_plain_lerobot_dataset(root, "local/vid", pairs=3, seed=2, video=True)
+    write_plain_lerobot_dataset(root, "local/vid", pairs=3, seed=2, video=True, video_file_episodes=2)
     config = CurateConfig(preset="paper")
     local = curate("local/vid", root, "local/a", tmp_path / "a", config, progress=False)
     far = curate("local/vid", root, "local/b", tmp_path / "b", config, progress=False, engine="ray")
     pd.testing.assert_frame_equal(local.table, far.table)
+    units = [unit for fn, items in sent if fn is stream._video_job for unit in items]
+    assert len(list((root / "videos").rglob("*.mp4"))) == len(units) == 3  # a job per source file, on the actors
     for path in ("meta/stats.json", "meta/lerobot_fork_truncation.parquet"):
         assert (tmp_path / "a" / path).read_bytes() == (tmp_path / "b" / path).read_bytes(), path
     videos = sorted(p.relative_to(tmp_path / "a") for p in (tmp_path / "a" / "videos").rglob("*.mp4"))

@@ -23,7 +23,7 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.datasets.video_utils import decode_video_frames, get_video_duration_in_s, get_video_info
 
 from lerobot_fork.datasets.lerobot_writer import image_episode_stats
-from lerobot_fork.datasets.video_cut import EpisodeVideos, write_kept_videos
+from lerobot_fork.datasets.video_cut import EpisodeVideos, cut_unit, write_kept_videos
 from lerobot_fork.errors import ForkError
 
 FPS = 10
@@ -299,6 +299,37 @@ def test_deterministic(av1_source, av1_cut, tmp_path):
     files = sorted(p.relative_to(out) for p in out.rglob("*.mp4"))
     assert files == sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*.mp4"))
     assert all((out / f).read_bytes() == (tmp_path / f).read_bytes() for f in files)
+
+
+def test_units_run_out_of_order_and_twice_give_the_same_files(av1_source, av1_cut, tmp_path):
+    """What a pool of workers does: each unit (key, source file) on its own, in any order, a retried one run
+    again over its earlier output; a killed run's temporary files are gone at the end."""
+    out, result = av1_cut
+    (tmp_path / ".video_cut" / "killed-run").mkdir(parents=True)
+    seen = []
+
+    def run(units):
+        assert len(units) == 2 * len(SHAPES)  # per key: file 0 cut, file 1 copied
+        assert [u.copy for u in units] == [False, True] * len(SHAPES)
+        done = {}
+        for k in reversed(range(len(units))):
+            cut_unit(av1_source.meta, units[k])  # a first attempt, replaced whole by the retry
+            done[k] = cut_unit(av1_source.meta, units[k])
+            seen.append(units[k].key)
+        return [done[k] for k in range(len(units))]
+
+    again = write_kept_videos(av1_source, PLAN, tmp_path, progress=False, run=run)
+    assert seen
+    assert [r.meta for r in again] == [r.meta for r in result]
+    for a, b in zip(again, result):
+        assert a.stats.keys() == b.stats.keys()
+        for key in a.stats:
+            for stat in a.stats[key]:
+                np.testing.assert_array_equal(a.stats[key][stat], b.stats[key][stat])
+    files = sorted(p.relative_to(out) for p in out.rglob("*") if p.is_file())
+    assert files == sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*") if p.is_file())
+    assert all((out / f).read_bytes() == (tmp_path / f).read_bytes() for f in files)
+    assert not (tmp_path / ".video_cut").exists()
 
 
 def test_reordering_stream_prefix_is_reencoded(h264_source, tmp_path):

@@ -218,7 +218,9 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
         def videos(staging: Path):
             from lerobot_fork.datasets.video_cut import write_kept_videos
 
-            return write_kept_videos(dataset, [(ep, keep) for ep, keep, _ in plan], staging, progress=progress)
+            run = None if runner.name == "local" else stream.video_runner(runner, factory)  # a file per job
+            return write_kept_videos(dataset, [(ep, keep) for ep, keep, _ in plan], staging, progress=progress,
+                                     run=run)
 
         def publish(staging: Path):
             from lerobot_fork.curation.roles import write_roles_file

@@ -330,7 +330,8 @@ def write_parallel(engine, factory, dataset, staging: Path, repo_id: str, featur
                    part: int | None = None, robot_type=None, progress: bool = True, videos=None) -> None:
     """The curated frames of `plan` [(source episode, keep)] as a LeRobotDataset at `staging`, written in parts
     of `part` episodes on `engine` (datasets.parallel_writer). videos: `videos(staging)` writes the video files
-    (video_cut.write_kept_videos, here) and returns one entry per curated episode."""
+    (video_cut.write_kept_videos, one job per source file: `video_runner`) and returns one entry per curated
+    episode."""
     from tqdm import tqdm
 
     from lerobot_fork.datasets.episode_reader import episodes_column
@@ -350,6 +351,17 @@ def write_parallel(engine, factory, dataset, staging: Path, repo_id: str, featur
             finisher.add(result)
             bar.update(len(result))
     finisher.close()
+
+
+def _video_job(inputs: EpisodeInputs, unit):
+    from lerobot_fork.datasets.video_cut import cut_unit
+
+    return cut_unit(inputs.dataset.meta, unit)
+
+
+def video_runner(engine, factory):
+    """`run` for video_cut.write_kept_videos: each unit (a video key's source file) a job on `engine`."""
+    return lambda units: engine.imap(factory, _video_job, units, desc="videos")
 
 
 def episode_frames(dataset, ep: int, keep: int, features: dict, video_keys=()) -> dict:

@@ -7,8 +7,9 @@ each part writes its own data file (chunk k // chunks_size, file k % chunks_size
 renames it when complete, so a part that runs again (a retried task) replaces its file whole. `Finisher` then
 writes meta/episodes, info.json and stats.json with lerobot's functions, folding the per-episode stats in
 episode order as the sequential writer does: every frame and stats.json equal the sequential writer's, only
-the split into data files differs. Video files are not parts: the caller cuts them (`video_cut`, one process)
-and hands their per-episode metadata and stats to the Finisher, which puts them where the sequential writer does.
+the split into data files differs. Video files are not parts: the caller cuts them (`video_cut`, a job per
+source file) and hands their per-episode metadata and stats to the Finisher, which puts them where the
+sequential writer does.
 """
 
 from __future__ import annotations

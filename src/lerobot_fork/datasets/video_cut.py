@@ -13,13 +13,15 @@ Segments are joined by lerobot's `concatenate_video_files` (stream copy), end to
 from_timestamp = frames before / fps, to = from + keep_len / fps. Layout: one output file per source file with
 a referenced episode, same chunk/file index (as `delete_episodes`), so indices may have gaps; a repeated
 episode is written once and its copies share the segment. Stats: a whole episode keeps its source stats, a
-prefix gets `image_episode_stats` of the source's decoded prefix frames.
+prefix gets `image_episode_stats` of the source's decoded prefix frames. Each (video key, source file) is one
+`VideoUnit`, cut on its own by `cut_unit`, so the units can run in parallel (`write_kept_videos(run=)`).
 """
 
 from __future__ import annotations
 
 import itertools
 import operator
+import os
 import shutil
 import tempfile
 from dataclasses import dataclass
@@ -45,11 +47,15 @@ class EpisodeVideos:
     stats: dict  # {<key>: {stat: np.ndarray}}: lerobot's per-episode stats over the kept frames
 
 
-def write_kept_videos(dataset, plan, staging_root, *, progress=True) -> list[EpisodeVideos]:
+def write_kept_videos(dataset, plan, staging_root, *, progress=True, run=None) -> list[EpisodeVideos]:
     """Write the mp4 files of every video key of `dataset` cut to `plan` under `staging_root`.
 
     plan: (source_episode_index, keep_len) per output episode, in output order. Files follow
     `dataset.meta.video_path`. Returns one EpisodeVideos per output episode, in plan order.
+    run: `run(units) -> results in unit order`, where each result is `cut_unit(meta, unit)` run anywhere that
+    reads the source and writes the staging folder at the same paths (curate's Ray engine: one unit per worker
+    job); None: here, one after another. A unit is one (video key, source file): its output file is written
+    whole or not at all, so a unit that runs again replaces it.
     """
     meta = dataset.meta
     if not meta.video_keys:
@@ -59,42 +65,80 @@ def write_kept_videos(dataset, plan, staging_root, *, progress=True) -> list[Epi
     length = {ep: int(episodes[ep]["length"]) for ep in keep}
     staging_root = Path(staging_root)
     staging_root.mkdir(parents=True, exist_ok=True)
-    metas, stats = {ep: {} for ep in keep}, {ep: {} for ep in keep}
+    units = video_units(meta, episodes, keep, length, staging_root)
+    shutil.rmtree(staging_root / _TMP, ignore_errors=True)  # a killed earlier run's leftovers
     whole_stats = _source_stats(meta, [ep for ep in keep if keep[ep] == length[ep]])
-
-    bar = tqdm(total=len(meta.video_keys) * len(keep), desc="cut videos", disable=not progress)
-    with bar, tempfile.TemporaryDirectory(dir=staging_root, prefix=".video_cut-") as tmp:
-        for key in meta.video_keys:
-            col = {n: np.asarray(episodes[f"videos/{key}/{n}"]) for n in ("chunk_index", "file_index")}  # [E]
-            span = np.stack([episodes[f"videos/{key}/{n}_timestamp"] for n in ("from", "to")], 1)  # [E, 2]
-            start = np.round(span[:, 0] * meta.fps).astype(int)  # [E] first frame of each episode in its file
-            by_file: dict[tuple[int, int], list[int]] = {}
-            for ep in sorted(keep, key=lambda e: start[e]):  # source order within each file
-                by_file.setdefault((int(col["chunk_index"][ep]), int(col["file_index"][ep])), []).append(ep)
-            for (chunk, file), eps in sorted(by_file.items()):
-                src, dst = (
-                    root / meta.video_path.format(video_key=key, chunk_index=chunk, file_index=file)
-                    for root in (meta.root, staging_root)
-                )
-                in_file = np.flatnonzero((col["chunk_index"] == chunk) & (col["file_index"] == file))
-                if set(in_file.tolist()) == set(eps) and all(keep[ep] == length[ep] for ep in eps):
-                    dst.parent.mkdir(parents=True, exist_ok=True)
-                    shutil.copy(src, dst)
-                    spans = {ep: tuple(float(t) for t in span[ep]) for ep in eps}  # source timestamps
-                    bar.update(len(eps))
-                else:
-                    cuts = [(ep, int(start[ep]), length[ep], keep[ep]) for ep in eps]
-                    spans = _cut_file(src, dst, cuts, meta, key, Path(tmp), stats, bar)
-                for ep in eps:
-                    metas[ep] |= dict(zip([f"videos/{key}/{n}" for n in _META], (chunk, file, *spans[ep])))
-                    if keep[ep] == length[ep]:
-                        stats[ep][key] = whole_stats[ep][key]
+    metas, stats = {ep: {} for ep in keep}, {ep: {} for ep in keep}
+    results = (cut_unit(meta, unit) for unit in units) if run is None else run(units)
+    with tqdm(total=len(meta.video_keys) * len(keep), desc="cut videos", disable=not progress) as bar:
+        for unit, result in zip(units, results):
+            for ep, (span, prefix_stats) in result.items():
+                metas[ep] |= dict(zip([f"videos/{unit.key}/{n}" for n in _META], (unit.chunk, unit.file, *span)))
+                stats[ep][unit.key] = whole_stats[ep][unit.key] if prefix_stats is None else prefix_stats
+            bar.update(len(unit.cuts))
+    shutil.rmtree(staging_root / _TMP, ignore_errors=True)  # units killed midway leave their temporary files here
     return [
         EpisodeVideos(meta=dict(metas[ep]), stats={k: dict(v) for k, v in stats[ep].items()})
         for ep, _ in plan
     ]
 
 
+@dataclass(frozen=True)
+class VideoUnit:
+    """One output mp4: a video key's source file cut to the plan (small and picklable)."""
+
+    key: str
+    chunk: int
+    file: int
+    src: str
+    dst: str
+    tmp: str  # a folder for the unit's temporary files, on dst's file system
+    cuts: tuple  # ((episode, start frame in the file, length, keep_len), ...) in source order
+    copy: bool  # the file holds only referenced episodes, all kept whole: copied as it is
+    spans: tuple  # with copy: the source's (from, to) timestamps of each cut's episode
+
+
+def video_units(meta, episodes, keep: dict, length: dict, staging_root: Path) -> list[VideoUnit]:
+    """The units of `keep` {source episode: keep_len}, per video key and source file in (chunk, file) order."""
+    units = []
+    for key in meta.video_keys:
+        col = {n: np.asarray(episodes[f"videos/{key}/{n}"]) for n in ("chunk_index", "file_index")}  # [E]
+        span = np.stack([episodes[f"videos/{key}/{n}_timestamp"] for n in ("from", "to")], 1)  # [E, 2]
+        start = np.round(span[:, 0] * meta.fps).astype(int)  # [E] first frame of each episode in its file
+        by_file: dict[tuple[int, int], list[int]] = {}
+        for ep in sorted(keep, key=lambda e: start[e]):  # source order within each file
+            by_file.setdefault((int(col["chunk_index"][ep]), int(col["file_index"][ep])), []).append(ep)
+        for (chunk, file), eps in sorted(by_file.items()):
+            src, dst = (
+                str(root / meta.video_path.format(video_key=key, chunk_index=chunk, file_index=file))
+                for root in (Path(meta.root), staging_root)
+            )
+            in_file = np.flatnonzero((col["chunk_index"] == chunk) & (col["file_index"] == file))
+            copy = set(in_file.tolist()) == set(eps) and all(keep[ep] == length[ep] for ep in eps)
+            units.append(VideoUnit(key, chunk, file, src, dst, str(staging_root / _TMP),
+                                   tuple((ep, int(start[ep]), length[ep], keep[ep]) for ep in eps), copy,
+                                   tuple(tuple(float(t) for t in span[ep]) for ep in eps)))
+    return units
+
+
+def cut_unit(meta, unit: VideoUnit) -> dict[int, tuple[tuple[float, float], dict | None]]:
+    """Write `unit.dst`; {episode: ((from, to) timestamps in it, stats of its decoded prefix or None when it
+    is kept whole)}. The file is made in a temporary folder under `unit.tmp` and moved in when complete."""
+    dst = Path(unit.dst)
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    Path(unit.tmp).mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=unit.tmp, prefix=f"{unit.key}-{unit.chunk}-{unit.file}-") as tmp:
+        partial = Path(tmp) / dst.name
+        if unit.copy:
+            shutil.copy(unit.src, partial)
+            out = {ep: (span, None) for (ep, *_), span in zip(unit.cuts, unit.spans)}
+        else:
+            out = _cut_file(Path(unit.src), partial, unit.cuts, meta, unit.key, Path(tmp))
+        os.replace(partial, dst)
+    return out
+
+
+_TMP = ".video_cut"  # under the staging folder: the units' temporary files
 _META = ("chunk_index", "file_index", "from_timestamp", "to_timestamp")  # per-key episode columns
 
 
@@ -142,9 +186,10 @@ def _source_stats(meta, episodes: list[int]) -> dict[int, dict[str, dict[str, np
     return out
 
 
-def _cut_file(src, dst, cuts, meta, key, tmp, stats, bar) -> dict[int, tuple[float, float]]:
-    """Write dst from one segment per cut (episode, start frame, length, keep_len); {episode: (from, to)}."""
-    segments, spans, frames_before, fps, feature = [], {}, 0, meta.fps, meta.features[key]
+def _cut_file(src, dst, cuts, meta, key, tmp) -> dict[int, tuple[tuple[float, float], dict | None]]:
+    """Write dst from one segment per cut (episode, start frame, length, keep_len); {episode: ((from, to),
+    prefix stats or None)}."""
+    segments, out, frames_before, fps, feature = [], {}, 0, meta.fps, meta.features[key]
     with av.open(str(src)) as container:
         stream = container.streams.video[0]
         packets_of = _episode_packets(container, stream, cuts, fps)
@@ -156,22 +201,20 @@ def _cut_file(src, dst, cuts, meta, key, tmp, stats, bar) -> dict[int, tuple[flo
                 raise ForkError("episode video does not start at a key frame, cannot copy it", **where)
             segment = tmp / f"{key}-{ep}.mp4"
             reordered = any(b.pts <= a.pts for a, b in itertools.pairwise(packets))
+            prefix_stats = None
             if keep_len < length:
                 if (feature.get("info") or {}).get("is_depth_map"):
                     raise ForkError("cutting a depth-map video to a prefix is not supported", **where)
-                stats[ep][key] = _prefix(
-                    src, segment if reordered else None, start, keep_len, fps, feature, where
-                )
+                prefix_stats = _prefix(src, segment if reordered else None, start, keep_len, fps, feature, where)
             if keep_len < length and reordered:
                 _check_reencoded(segment, stream, keep_len, where)
             else:
                 _remux(packets[:keep_len], stream, segment)
             segments.append(segment)
-            spans[ep] = (frames_before / fps, frames_before / fps + keep_len / fps)
+            out[ep] = ((frames_before / fps, frames_before / fps + keep_len / fps), prefix_stats)
             frames_before += keep_len
-            bar.update()
     concatenate_video_files(segments, dst)
-    return spans
+    return out
 
 
 def _episode_packets(container, stream, cuts, fps):
