@@ -159,3 +159,28 @@ def test_stats_fold_takes_lerobots_path_for_an_episode_that_looks_otherwise():
         fold.add(stats)
         expected = stats if expected is None else aggregate_stats([expected, stats])
     _assert_same(fold.result(), expected)
+
+
+def test_stats_fold_keeps_its_flat_form_when_quantile_dtypes_vary(monkeypatch):
+    """lerobot's per-episode quantiles come as float32 or float64 depending on the values; the accumulated ones
+    are float64, so either folds alike: the flat form holds (lerobot's function runs only for the first folds)
+    and the result equals lerobot's fold to the bit at every step."""
+    import lerobot.datasets.compute_stats as compute_stats
+
+    rng = np.random.default_rng(3)
+    stream = [_episode_stats(rng, int(rng.integers(2, 200))) for _ in range(30)]
+    for k, stats in enumerate(stream):
+        for key in stats:
+            for name in stats[key]:
+                if name.startswith("q"):
+                    stats[key][name] = stats[key][name].astype(np.float32 if (k + len(key)) % 2 else np.float64)
+    expected = [stream[0]]
+    for stats in stream[1:]:
+        expected.append(aggregate_stats([expected[-1], stats]))
+    calls = []
+    monkeypatch.setattr(compute_stats, "aggregate_stats", lambda s: (calls.append(1), aggregate_stats(s))[1])
+    fold = StatsFold()
+    for stats, want in zip(stream, expected):
+        fold.add(stats)
+        _assert_same(fold.result(), want)
+    assert len(calls) <= 2, f"lerobot's fold ran {len(calls)} times: the flat form was rebuilt"

@@ -201,7 +201,7 @@ class StatsFold:
         from lerobot.datasets.compute_stats import aggregate_stats
 
         if self._plan is not None:
-            if _layout(stats) == self._plan.new_layout:
+            if self._plan.layout(stats) == self._plan.new_layout:
                 self._flat = self._plan.fold(self._flat, stats)
                 return
             self._acc, self._plan, self._flat = self._plan.unflatten(self._flat), None, None
@@ -226,9 +226,16 @@ def _signature(stats: dict) -> tuple:
                         for k, ft in stats.items()))
 
 
-def _layout(stats: dict) -> tuple:
-    """_signature in the dict's own order (cheaper; episodes' stats come in one order)."""
-    return tuple((k, tuple((s, v.dtype.str, v.shape) for s, v in ft.items())) for k, ft in stats.items())
+def _layout(stats: dict, promote: dict | None = None) -> tuple:
+    """_signature in the dict's own order (cheaper; episodes' stats come in one order). promote: {(feature,
+    statistic): dtype} statistics whose dtype counts as its common dtype with that one."""
+    promote = promote or {}
+    return tuple((k, tuple((s, _promoted(v.dtype, promote.get((k, s))), v.shape) for s, v in ft.items()))
+                 for k, ft in stats.items())
+
+
+def _promoted(dtype, to) -> str:
+    return dtype.str if to is None else np.result_type(dtype, to).str
 
 
 _MOMENTS = ("min", "max", "mean", "std", "count")
@@ -237,10 +244,17 @@ _MOMENTS = ("min", "max", "mean", "std", "count")
 class _FlatPlan:
     """Where each feature's statistics sit in the flat arrays of its group (features with equal dtypes)."""
 
-    def __init__(self, groups, shapes, new_layout):
+    def __init__(self, groups, shapes, new_layout, promote):
         self.groups = groups  # [(features, sizes [n] int, quantile keys)]
         self.shapes = shapes  # {feature: shape of its statistics}
         self.new_layout = new_layout  # what an episode's stats must look like to be folded here
+        # Quantiles: lerobot's fold casts both rows to their common dtype before any arithmetic, and the
+        # accumulated quantiles are float64 after the first fold, so an episode's float32 or float64 quantiles
+        # fold alike (lerobot's per-episode quantiles come in either, depending on the values).
+        self.promote = promote  # {(feature, quantile): the accumulator's dtype}
+
+    def layout(self, stats: dict) -> tuple:
+        return _layout(stats, self.promote)
 
     @classmethod
     def build(cls, acc: dict, new: dict):
@@ -248,6 +262,8 @@ class _FlatPlan:
         if set(acc) != set(new):
             return None
         groups, shapes = {}, {}
+        promote = {(k, s): v.dtype for k, ft in acc.items() for s, v in ft.items()
+                   if s.startswith("q") and s[1:].isdigit() and isinstance(v, np.ndarray) and v.dtype == np.float64}
         for key in sorted(acc):
             a, b = acc[key], new[key]
             names = list(a)
@@ -260,12 +276,13 @@ class _FlatPlan:
                 return None
             if a["count"].shape != (1,) or b["count"].shape != (1,) or len(shape) == 0:
                 return None
-            profile = (quantiles, tuple((s, a[s].dtype.str, b[s].dtype.str) for s in sorted(names)))
+            profile = (quantiles, tuple((s, a[s].dtype.str, _promoted(b[s].dtype, promote.get((key, s))))
+                                        for s in sorted(names)))
             groups.setdefault(profile, []).append(key)
             shapes[key] = shape
         plan = [(tuple(keys), np.array([int(np.prod(shapes[k])) for k in keys]), profile[0])
                 for profile, keys in groups.items()]
-        return cls(plan, shapes, _layout(new))
+        return cls(plan, shapes, _layout(new, promote), promote)
 
     def flatten(self, stats: dict) -> list[dict]:
         return [_gather(stats, keys, quantiles) for keys, _, quantiles in self.groups]
