@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import re
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -124,7 +125,7 @@ def read_labels_file(path, n_episodes: int) -> tuple[dict, dict | None]:
     if episodes.isna().any() or not all(float(e).is_integer() for e in episodes):
         raise ForkError("episode_index must be integers", file=path, key="episode_index")
     episodes = episodes.astype(np.int64).tolist()
-    dup = sorted({e for e in episodes if episodes.count(e) > 1})
+    dup = sorted(e for e, n in Counter(episodes).items() if n > 1)  # (list.count per episode: quadratic)
     if dup:
         raise ForkError(f"episodes labelled more than once: {dup[:10]}", file=path, episode=dup[0], key="episode_index")
     missing = sorted(set(range(n_episodes)) - set(episodes))
