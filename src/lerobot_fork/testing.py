@@ -84,7 +84,7 @@ PLAIN_FPS = 10
 def write_plain_lerobot_dataset(root: Path, repo_id: str = "local/plain", pairs: int = 4, *, seed: int = 0,
                                 labels: str | None = "next.success", video: bool = False, image: bool = False,
                                 image_shape=(24, 32, 3), lengths=(40, 60), init_noise: float = 0.0,
-                                state_names=None, video_file_episodes: int | None = None) -> dict:
+                                state_names=None, file_episodes: int | None = None) -> dict:
     """A LeRobotDataset written with lerobot's own API (`LeRobotDataset.create` / `add_frame` / `save_episode` /
     `finalize`), as `lerobot-record` and `lerobot-eval` write them: per pair a success and then a failure from one
     initial state, the failure following the success's commands until a planted fork and then turning away.
@@ -93,8 +93,8 @@ def write_plain_lerobot_dataset(root: Path, repo_id: str = "local/plain", pairs:
     action [3] (dx, dy, gripper command -1/+1), and per `labels`: "next.success" (bool, True on a success's last
     frame), "next.reward" (float32, 1 on a success's last frame), or None (no label feature). video=True adds an
     mp4 camera `observation.images.top` that draws the gripper and the object (image=True: the same camera as PNG
-    frames in the data parquet; video_file_episodes=N: a new mp4 file every N episodes, as lerobot's file-size
-    rule starts one when the current file is full). init_noise > 0 perturbs each
+    frames in the data parquet). file_episodes=N: a new data file (and mp4 file) every N episodes, as lerobot's
+    file-size rule starts one when the current file is full. init_noise > 0 perturbs each
     failure's initial state (logs without exact resets). Returns {"forks": {failure episode: planted fork},
     "success": {episode: bool}, "pair_id": {episode: pair}}.
     """
@@ -144,8 +144,9 @@ def write_plain_lerobot_dataset(root: Path, repo_id: str = "local/plain", pairs:
                     if video or image:
                         frame["observation.images.top"] = _draw(states[t], obj, image_shape)
                     dataset.add_frame(frame)
-                if video_file_episodes:  # lerobot starts a new file once the current one would pass this size
-                    dataset.meta.info.video_files_size_in_mb = 1e-9 if episode % video_file_episodes == 0 else 1e3
+                if file_episodes:  # lerobot starts a new file once the current one would pass these sizes
+                    size = 1e-9 if episode % file_episodes == 0 else 1e3
+                    dataset.meta.info.data_files_size_in_mb = dataset.meta.info.video_files_size_in_mb = size
                 dataset.save_episode()
                 out["success"][episode], out["pair_id"][episode] = success, pair
                 if not success:

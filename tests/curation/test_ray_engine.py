@@ -182,7 +182,7 @@ def test_ray_curates_a_video_dataset_as_the_local_engine_does(cluster, tmp_path,
 
     monkeypatch.setattr(RayEngine, "imap", recorded_imap)
     root = tmp_path / "src"
-    write_plain_lerobot_dataset(root, "local/vid", pairs=3, seed=2, video=True, video_file_episodes=2)
+    write_plain_lerobot_dataset(root, "local/vid", pairs=3, seed=2, video=True, file_episodes=2)
     config = CurateConfig(preset="paper")
     local = curate("local/vid", root, "local/a", tmp_path / "a", config, progress=False)
     far = curate("local/vid", root, "local/b", tmp_path / "b", config, progress=False, engine="ray")

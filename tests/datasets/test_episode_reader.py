@@ -58,6 +58,19 @@ def test_episodes_across_row_groups(plain, tmp_path):
             np.testing.assert_array_equal(got.columns(ep, ["action"], stop), want.columns(ep, ["action"], stop))
 
 
+def test_files_reopened_after_eviction_read_the_same(tmp_path):
+    """Several data files, at most one open: every episode read twice over, each read reopening a file."""
+    root = tmp_path / "files"
+    write_plain_lerobot_dataset(root, REPO, pairs=3, seed=5, file_episodes=2)
+    assert len(list((root / "data").glob("*/*.parquet"))) == 3
+    hf, spans = _hf_rows(root)
+    reader = EpisodeReader(root, max_open=1)
+    for ep in [0, 2, 4, 1, 3, 5, 0, 5]:
+        a, b = spans[ep]
+        np.testing.assert_array_equal(reader.columns(ep, ["action"]), np.asarray(hf["action"][a:b], np.float64))
+        assert len(reader._open) == 1
+
+
 def test_bad_episode_and_damaged_file_are_named(plain, tmp_path):
     import shutil
 

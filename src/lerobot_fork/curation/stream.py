@@ -286,8 +286,10 @@ def mine_in_batches(usable, inputs: EpisodeInputs, miner, successes, *, batch: i
     batch = MINE_BATCH if batch is None else batch
     report_pairs = REPORT_PAIRS if report_pairs is None else report_pairs
     report_ids = {pid for pid, *_ in usable[:report_pairs]}
-    where = getattr(getattr(inputs, "reader", None), "file_of", None)  # pairs grouped by data file: few open
-    order = sorted(usable, key=lambda p: (where(p[1]), where(p[2]), p[0])) if where else list(usable)
+    # Pairs grouped by the (unordered) pair of data files holding their two episodes, so that each group is read
+    # with two files open; a log whose pairs lie in different files then reopens about files**2 / 2 of them.
+    where = getattr(getattr(inputs, "reader", None), "file_of", None)
+    order = sorted(usable, key=lambda p: (*sorted((where(p[1]), where(p[2]))), p[0])) if where else list(usable)
     parts = [order[a:a + batch] for a in range(0, len(order), batch)]
     roles = inputs.roles if roles is None else roles
     actions = (roles.continuous_action_columns, roles.discrete_action_columns)

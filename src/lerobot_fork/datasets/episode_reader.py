@@ -40,6 +40,7 @@ class EpisodeReader:
         for ep, key in enumerate(self._file_of):
             self._file_start[key] = min(self._file_start.get(key, self._from[ep]), self._from[ep])
         self._open: OrderedDict = OrderedDict()  # (chunk, file) -> (ParquetFile, row-group starts [G + 1])
+        self._starts: dict = {}  # (chunk, file) -> row-group starts, kept when the file is closed (8 B a group)
         self._max_open = max_open
 
     @property
@@ -103,8 +104,11 @@ class EpisodeReader:
         except Exception as err:  # noqa: BLE001
             raise ForkError(f"damaged parquet file of the LeRobot dataset ({type(err).__name__}: "
                             f"{' '.join(str(err).split())[:200]})", file=path, episode=ep) from None
-        sizes = [handle.metadata.row_group(g).num_rows for g in range(handle.metadata.num_row_groups)]
-        self._open[key] = (handle, np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64))
+        starts = self._starts.get(key)
+        if starts is None or len(starts) != handle.metadata.num_row_groups + 1:  # a reopened file: known already
+            sizes = [handle.metadata.row_group(g).num_rows for g in range(handle.metadata.num_row_groups)]
+            starts = self._starts[key] = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+        self._open[key] = (handle, starts)
         while len(self._open) > self._max_open:
             self._open.popitem(last=False)
         return self._open[key]
