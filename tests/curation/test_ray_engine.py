@@ -167,11 +167,10 @@ def test_ray_mines_latents_encoded_by_its_workers_as_the_local_engine_does(clust
 def test_ray_curates_a_video_dataset_as_the_local_engine_does(cluster, tmp_path, monkeypatch):
     """Video features on Ray: the data parts and the video files (one job per source mp4) on the workers, their
     metadata and stats in meta/episodes and stats.json exactly where the local engine puts them."""
+    from lerobot_fork.curation.engines import RayEngine
     from lerobot_fork.testing import write_plain_lerobot_dataset
 
     monkeypatch.setattr(stream, "WRITE_PART", 2)  # several data files
-    from lerobot_fork.curation.engines import RayEngine
-
     sent = []  # (job, items) given to the Ray actor pool
     imap = RayEngine.imap
 

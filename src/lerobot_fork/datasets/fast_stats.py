@@ -226,16 +226,19 @@ def _signature(stats: dict) -> tuple:
                         for k, ft in stats.items()))
 
 
-def _layout(stats: dict, promote: dict | None = None) -> tuple:
+def _layout(stats: dict, promote: dict) -> tuple:
     """_signature in the dict's own order (cheaper; episodes' stats come in one order). promote: {(feature,
     statistic): dtype} statistics whose dtype counts as its common dtype with that one."""
-    promote = promote or {}
     return tuple((k, tuple((s, _promoted(v.dtype, promote.get((k, s))), v.shape) for s, v in ft.items()))
                  for k, ft in stats.items())
 
 
 def _promoted(dtype, to) -> str:
     return dtype.str if to is None else np.result_type(dtype, to).str
+
+
+def _is_quantile(name: str) -> bool:
+    return name.startswith("q") and name[1:].isdigit()
 
 
 _MOMENTS = ("min", "max", "mean", "std", "count")
@@ -263,11 +266,11 @@ class _FlatPlan:
             return None
         groups, shapes = {}, {}
         promote = {(k, s): v.dtype for k, ft in acc.items() for s, v in ft.items()
-                   if s.startswith("q") and s[1:].isdigit() and isinstance(v, np.ndarray) and v.dtype == np.float64}
+                   if _is_quantile(s) and isinstance(v, np.ndarray) and v.dtype == np.float64}
         for key in sorted(acc):
             a, b = acc[key], new[key]
             names = list(a)
-            quantiles = tuple(sorted(s for s in names if s.startswith("q") and s[1:].isdigit()))
+            quantiles = tuple(sorted(s for s in names if _is_quantile(s)))
             if set(names) != set(_MOMENTS) | set(quantiles) or set(b) != set(names):
                 return None
             shape = a["mean"].shape
