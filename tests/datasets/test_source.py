@@ -56,3 +56,23 @@ def test_damaged_dataset_names_the_file(plain, tmp_path, capsys, monkeypatch, ca
     assert len(lines) == 1 and named and words in lines[0], lines
     assert "OfflineModeIsEnabled" not in lines[0] and not out.exists()
     assert [p for p in tmp_path.iterdir() if p.name.startswith(".out")] == []
+
+
+def test_metadata_equals_lerobots_in_one_chunk_per_file(tmp_path):
+    """meta.episodes holds lerobot's own values for every column but the per-episode stats, read a file at a time:
+    one Arrow chunk per meta/episodes file, not one per row group as `pq.read_table` returns (lerobot writes a
+    row group per few episodes; at 200,000 episodes those chunks cost 260 MB)."""
+    import pyarrow.parquet as pq
+    from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
+
+    from lerobot_fork.datasets.source import open_source_metadata
+
+    root = tmp_path / "ds"
+    write_plain_lerobot_dataset(root, "me/plain", pairs=12)
+    assert pq.ParquetFile(root / EPISODES).num_row_groups > 1  # else one chunk per file proves nothing
+    ours = open_source_metadata("me/plain", root, progress=False).meta.episodes
+    theirs = LeRobotDatasetMetadata("me/plain", root=root).episodes
+    assert ours.column_names == [c for c in theirs.column_names if not c.startswith("stats/")]
+    for name in ours.column_names:
+        assert ours[name] == theirs[name], name
+        assert ours.data.column(name).num_chunks == 1, name

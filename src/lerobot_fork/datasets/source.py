@@ -98,6 +98,21 @@ def open_source_dataset(repo_id: str, root: str | Path | None = None, *, progres
     return dataset
 
 
+
+def read_parquet_columns(path: Path, keep=None):
+    """The columns of the parquet file at `path` whose names pass `keep` (None: all), as a table of one chunk per
+    column, parsing the file's footer once and letting go of it after.
+
+    `pq.read_table` goes through Arrow's dataset layer: it returns one chunk per row group (lerobot's
+    meta/episodes has a row group per 10 episodes: 20,000 chunks at 200,000 episodes, about 260 MB of array
+    objects for an 18 MB table) and is 3.5x slower; `read_schema` before it parses the footer (tens of MB of
+    column statistics there) a second time."""
+    import pyarrow.parquet as pq
+
+    with pq.ParquetFile(path) as handle:
+        names = handle.schema_arrow.names
+        return handle.read(columns=None if keep is None else [n for n in names if keep(n)])
+
 def check_dataset_files(root: Path, *, read: bool = True) -> None:
     """Raise a ForkError naming the first missing or unreadable file of the LeRobotDataset v3 at `root`:
     meta/info.json, meta/stats.json, meta/tasks.parquet, meta/episodes/*, and the data and video files the
@@ -106,8 +121,6 @@ def check_dataset_files(root: Path, *, read: bool = True) -> None:
     load failed, to name the culprit)."""
     import json
 
-    import pyarrow.parquet as pq
-
     root = Path(root)
 
     def parquet(path: Path, whole: bool, columns=None):
@@ -115,10 +128,9 @@ def check_dataset_files(root: Path, *, read: bool = True) -> None:
             raise ForkError("file of the LeRobot dataset is missing (deleted or not downloaded?)", file=path)
         try:
             if columns is not None:  # only the columns named that the file has (not the per-episode stats)
-                names = set(pq.read_schema(path).names)
-                return pq.read_table(path, columns=[c for c in columns if c in names])
+                return read_parquet_columns(path, lambda name: name in columns)
             if whole:
-                return pq.read_table(path)
+                return read_parquet_columns(path)
             # cheap: the footer's length and magic at the end (parsing every data file's footer, tens of MB
             # each for thousands of episodes, is left to the reader of each episode, which names the file too)
             with path.open("rb") as f:
@@ -216,7 +228,6 @@ def _metadata_class():
 
             import datasets
             import pyarrow as pa
-            import pyarrow.parquet as pq
             from lerobot.datasets.dataset_metadata import CODEBASE_VERSION
             from lerobot.datasets.io_utils import load_info, load_stats, load_tasks
             from lerobot.datasets.utils import EPISODES_DIR, check_version_compatibility
@@ -231,8 +242,7 @@ def _metadata_class():
                     raise FileNotFoundError(Path(self.root) / EPISODES_DIR)
                 tables, stamp = [], hashlib.sha256()
                 for path in paths:
-                    names = [n for n in pq.read_schema(path).names if not n.startswith("stats/")]
-                    tables.append(pq.read_table(path, columns=names))
+                    tables.append(read_parquet_columns(path, lambda name: not name.startswith("stats/")))
                     stat = path.stat()
                     stamp.update(f"{path}:{stat.st_size}:{stat.st_mtime_ns};".encode())
                 # a fingerprint of the files: without one `datasets` dill-hashes the whole table (15 s at 20k episodes)
