@@ -22,6 +22,7 @@ import argparse
 import hashlib
 import json
 import os
+import re
 import subprocess
 import sys
 import threading
@@ -53,9 +54,9 @@ def main(argv: list[str] | None = None) -> int:
         for engine in args.engines:
             out = args.workdir / f"out_{pairs}_{engine}"
             load = round(os.getloadavg()[0], 2)  # > 0.5: something else ran, the wall time is not comparable
-            wall, peak, _ = _run(_command(engine, source, out), args.workdir / f"{pairs}_{engine}.log")
+            wall, peak, memory = _run(_command(engine, source, out), args.workdir / f"{pairs}_{engine}.log")
             record = {"pairs": pairs, "engine": engine, "wall_s": round(wall, 2), "peak_mb": round(peak, 1),
-                      "frames_in": _frames(source), "load_before": load, **provenance}
+                      **memory, "frames_in": _frames(source), "load_before": load, **provenance}
             if engine != "copy":
                 digests[engine] = _digest(out)
                 record["table_sha256"], record["frames_sha256"] = digests[engine]
@@ -94,12 +95,15 @@ def _command(engine: str, source: Path, out: Path) -> list[str]:
     return cmd
 
 
-def _run(cmd: list[str], log: Path) -> tuple[float, float, Path]:
-    """Run `cmd`, sampling the RSS of its process tree; (wall s, peak MB, log file)."""
+def _run(cmd: list[str], log: Path) -> tuple[float, float, dict]:
+    """Run `cmd`, sampling the RSS of its process tree every 0.2 s; (wall s, peak MB, where memory went: the
+    peak's time and phase, and the largest RSS seen in each phase). The phase is the label of the progress line
+    the run printed last ("scan", "mine", "write", ...). The trace (s, MB, phase; one line a second) goes to
+    `log` with the suffix .rss.tsv."""
     import psutil
 
     env = {**os.environ, "HF_HUB_OFFLINE": "1", "RAY_worker_niceness": "0"}
-    peak = [0]
+    peak, trace, by_phase = [0, 0.0, "start"], [], {}
     with log.open("w") as out:
         t0 = time.perf_counter()
         proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, env=env)
@@ -107,6 +111,7 @@ def _run(cmd: list[str], log: Path) -> tuple[float, float, Path]:
 
         def sample():
             root = psutil.Process(proc.pid)
+            n = 0
             while not stop.is_set():
                 try:
                     procs = [root, *root.children(recursive=True)]
@@ -116,7 +121,13 @@ def _run(cmd: list[str], log: Path) -> tuple[float, float, Path]:
                             total += p.memory_info().rss
                         except psutil.Error:
                             pass
-                    peak[0] = max(peak[0], total)
+                    phase = _phase(log)
+                    by_phase[phase] = max(by_phase.get(phase, 0), total)
+                    if total > peak[0]:
+                        peak[:] = [total, time.perf_counter() - t0, phase]
+                    if n % 5 == 0:
+                        trace.append(f"{time.perf_counter() - t0:.1f}\t{total / 2**20:.0f}\t{phase}")
+                    n += 1
                 except psutil.Error:
                     pass
                 stop.wait(0.2)
@@ -127,9 +138,25 @@ def _run(cmd: list[str], log: Path) -> tuple[float, float, Path]:
         wall = time.perf_counter() - t0
         stop.set()
         thread.join()
+    log.with_suffix(".rss.tsv").write_text("s\tMB\tphase\n" + "\n".join(trace) + "\n")
     if code != 0:
         raise SystemExit(f"{' '.join(cmd[:3])} ... failed ({code}); see {log}")
-    return wall, peak[0] / 2**20, log
+    memory = {"peak_at_s": round(peak[1], 1), "peak_phase": peak[2],
+              "peak_mb_by_phase": {k: round(v / 2**20) for k, v in by_phase.items()}}
+    return wall, peak[0] / 2**20, memory
+
+
+def _phase(log: Path) -> str:
+    """The label of the last line the run printed ("scan: 40%|..." -> "scan"); "start" before any."""
+    try:
+        with log.open("rb") as f:
+            f.seek(max(f.seek(0, 2) - 400, 0))
+            tail = f.read().decode("utf-8", "replace")
+    except OSError:
+        return "start"
+    lines = [line.strip() for line in tail.replace("\r", "\n").split("\n") if line.strip()]
+    match = re.match(r"([A-Za-z][\w .-]{0,30}?):", lines[-1]) if lines else None
+    return match.group(1) if match else "start"
 
 
 def _copy(source: Path, out: Path) -> int:
@@ -219,13 +246,14 @@ def _machine_table(records: list[dict]) -> list[str]:
     latest = {}
     for r in records:
         latest[(r["pairs"], r["engine"])] = r
-    lines = ["| pairs | engine | frames in | wall s | peak MB | vs local | vs copy | load before | code |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| pairs | engine | frames in | wall s | peak MB | peak in | vs local | vs copy | load before | code |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for (pairs, engine), r in sorted(latest.items()):
         local, copy = latest.get((pairs, "local")), latest.get((pairs, "copy"))
         vs_local = f"{local['wall_s'] / r['wall_s']:.2f}x" if local and engine != "local" else ""
         vs_copy = f"{r['wall_s'] / copy['wall_s']:.2f}" if copy and engine != "copy" else ""
-        lines.append(f"| {pairs} | {engine} | {r['frames_in']} | {r['wall_s']:.1f} | {r['peak_mb']:.0f} | {vs_local} | "
+        lines.append(f"| {pairs} | {engine} | {r['frames_in']} | {r['wall_s']:.1f} | {r['peak_mb']:.0f} | "
+                     f"{_peak_in(r)} | {vs_local} | "
                      f"{vs_copy} | {r.get('load_before', '')} | {_revision(r['code_revision'])} |")
     slopes = []
     for engine in sorted({e for _, e in latest}):
@@ -240,6 +268,11 @@ def _machine_table(records: list[dict]) -> list[str]:
                   "| engine | pairs | peak MB per 1k pairs | wall per pair, large / small |", "|---|---|---|---|",
                   *slopes]
     return lines
+
+
+def _peak_in(record: dict) -> str:
+    """"mine at 812 s" where the record has the peak's phase (records from before 2026-12-20 evening do not)."""
+    return f"{record['peak_phase']} at {record['peak_at_s']:.0f} s" if "peak_phase" in record else ""
 
 
 def _revision(rev) -> str:
