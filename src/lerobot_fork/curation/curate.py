@@ -195,9 +195,8 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
                       for pid, s, f, _ in usable if pid in train]
         curation = apply_rule(config.rule, rule_pairs, seed=config.seed, min_prefix=miner.min_prefix).as_dict() \
             if rule_pairs else {}
-        rows = truncation_rows(records, lengths, ep_pairs.pairs, {p: forks[p] for p in train}, curation, held_out,
-                               skipped, rule=config.rule, config_hash=miner.hash())
-        table = to_frame(rows)
+        table = to_frame(truncation_rows(records, lengths, ep_pairs.pairs, {p: forks[p] for p in train}, curation,
+                                         held_out, skipped, rule=config.rule, config_hash=miner.hash()))
         summary = _summary(table, ep_pairs, skipped, miner, config, repo_id, root)
         summary.update(labels=labels.as_report(), pairing_detail=ep_pairs.as_report(), roles=roles.as_report(),
                        warnings=warnings, calibration=None if calibration is None else calibration.as_report(),
@@ -208,8 +207,6 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
 
         plan = [(int(r.episode_index), int(r.keep_len), c) for r in table.itertuples()
                 for c in range(int(r.multiplicity))]
-        out_episodes = [{"episode_index": k, "source_episode_index": ep, "keep_len": keep, "copy": c}
-                        for k, (ep, keep, c) in enumerate(plan)]
 
         def frames():
             for ep, keep, _ in plan:
@@ -238,7 +235,10 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
                                                   "miner": miner.to_dict(), "curate_config": _config_record(config),
                                                   "calibration": summary["calibration"], "labels": labels.as_report(),
                                                   "pairing": ep_pairs.as_report(), "roles": roles.as_report(),
-                                                  "warnings": warnings, "episodes": out_episodes})
+                                                  "warnings": warnings, "episodes": [
+                                                      {"episode_index": k, "source_episode_index": ep,
+                                                       "keep_len": keep, "copy": c}
+                                                      for k, (ep, keep, c) in enumerate(plan)]})
             write_roles_file(staging, quaternion_columns=roles.refs(roles.quaternion_starts, "state"),
                              discrete_action_columns=roles.refs(roles.discrete_action_columns, "action"))
             write_table(table, staging / "meta", TABLE_NAME)
@@ -308,7 +308,8 @@ def episode_records(labels, first_states: dict, sidecar: dict | None) -> list[di
         success = bool(labels.success[e])
         records.append({**rec, "episode_index": e, "success": success, "role": "success" if success else "failure",
                         "pair_id": None if pair_ids is None else pair_ids[e],
-                        "init_state": list(rec["init_state"]) if rec else first_states[e].tolist(),
+                        # an array, not a list of floats (a list costs 0.8 KB an episode: 160 MB at 200,000)
+                        "init_state": np.asarray(rec["init_state"], np.float64) if rec else first_states[e],
                         "true_fork": rec.get("true_fork"), "command_fork": rec.get("command_fork"),
                         "failure_mode": rec.get("failure_mode")})
     return records
@@ -370,7 +371,8 @@ def _check_rule(rule: str) -> str:
 def _write_json(path: Path, obj) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.partial")
-    tmp.write_text(json.dumps(obj, indent=1))
+    with tmp.open("w") as f:  # json.dump writes as it encodes; dumps with indent holds every piece first
+        json.dump(obj, f, indent=1)
     os.replace(tmp, path)
 
 

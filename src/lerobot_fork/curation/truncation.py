@@ -97,11 +97,23 @@ def write_table(frame: pd.DataFrame, folder: Path, name: str = TABLE_NAME) -> tu
     tmp = folder / f".{name}.parquet.partial"
     frame.to_parquet(tmp, index=False)
     os.replace(tmp, pq_path)
-    records = json.loads(frame.to_json(orient="records"))
     tmp = folder / f".{name}.json.partial"
-    tmp.write_text(json.dumps(records, indent=1))
+    with tmp.open("w") as f:
+        write_json_records(frame, f)
     os.replace(tmp, js_path)
     return pq_path, js_path
+
+
+def write_json_records(frame: pd.DataFrame, f, chunk: int = 10_000) -> None:
+    """`json.dumps(json.loads(frame.to_json(orient="records")), indent=1)` into the text file `f`, byte for byte,
+    converting `chunk` rows at a time: the whole at once holds a dict per row and every piece of the encoded text
+    (0.7 GB at 200,000 episodes)."""
+    sep = "[\n "
+    for start in range(0, len(frame), chunk):
+        for record in json.loads(frame.iloc[start:start + chunk].to_json(orient="records")):
+            f.write(sep + json.dumps(record, indent=1).replace("\n", "\n "))  # one level deeper, as in the list
+            sep = ",\n "
+    f.write("[]" if sep == "[\n " else "\n]")
 
 
 def truth_column(fail) -> str:

@@ -47,7 +47,8 @@ def write_sidecar(root: Path, sidecar: dict) -> Path:
     validate_sidecar(sidecar, where=path)
     path.parent.mkdir(parents=True, exist_ok=True)
     partial = path.with_name(path.name + ".partial")
-    partial.write_text(json.dumps(sidecar, indent=1, allow_nan=False))
+    with partial.open("w") as f:  # written as encoded: dumps with indent holds every piece of it first
+        json.dump(sidecar, f, indent=1, allow_nan=False)
     os.replace(partial, path)
     return path
 
