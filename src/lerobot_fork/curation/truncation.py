@@ -107,7 +107,7 @@ def write_table(frame: pd.DataFrame, folder: Path, name: str = TABLE_NAME) -> tu
 def write_json_records(frame: pd.DataFrame, f, chunk: int = 10_000) -> None:
     """`json.dumps(json.loads(frame.to_json(orient="records")), indent=1)` into the text file `f`, byte for byte,
     converting `chunk` rows at a time: the whole at once holds a dict per row and every piece of the encoded text
-    (0.7 GB at 200,000 episodes)."""
+    (823 MB at 200,000 episodes, against 11 MB)."""
     sep = "[\n "
     for start in range(0, len(frame), chunk):
         for record in json.loads(frame.iloc[start:start + chunk].to_json(orient="records")):

@@ -98,7 +98,6 @@ def open_source_dataset(repo_id: str, root: str | Path | None = None, *, progres
     return dataset
 
 
-
 def read_parquet_columns(path: Path, keep=None):
     """The columns of the parquet file at `path` whose names pass `keep` (None: all), as a table of one chunk per
     column, parsing the file's footer once and letting go of it after.
@@ -112,6 +111,7 @@ def read_parquet_columns(path: Path, keep=None):
     with pq.ParquetFile(path) as handle:
         names = handle.schema_arrow.names
         return handle.read(columns=None if keep is None else [n for n in names if keep(n)])
+
 
 def check_dataset_files(root: Path, *, read: bool = True) -> None:
     """Raise a ForkError naming the first missing or unreadable file of the LeRobotDataset v3 at `root`:
