@@ -22,6 +22,7 @@ from collections.abc import Callable, Iterable, Iterator
 from lerobot_fork.errors import ForkError
 
 ENGINES = ("local", "ray")
+QUEUED = 2  # jobs waiting on or running in each Ray actor
 
 
 class _Engine:
@@ -70,13 +71,32 @@ class RayEngine(_Engine):
     def imap(self, factory: Callable, fn: Callable, items: Iterable, *, desc: str = "", gpus: float = 0) -> Iterator:
         """fn(context, item) per item on the pool's actors, in item order; gpus: GPUs per actor (then as many
         actors as the cluster's GPUs allow, at most `workers`)."""
-        from ray.util import ActorPool
+        import ray
 
         items = list(items)
         if not items:
             return
-        pool = ActorPool(self._pool(factory, gpus))
-        yield from pool.map(lambda actor, item: actor.run.remote(fn, item), items)
+        actors = self._pool(factory, gpus)
+        # Each actor holds QUEUED jobs, so that it starts the next one while the driver takes the last one's
+        # result (Ray's ActorPool gives an actor its next job only once its result is taken in order: a wait
+        # per job, and an actor that finishes ahead sits idle until the ones before it are taken). Results that
+        # come ahead of order wait here, at most `window` jobs beyond the one due.
+        free = [actor for _ in range(QUEUED) for actor in actors]
+        window, running, ready, due, sent = 2 * len(free), {}, {}, 0, 0
+        while due < len(items):
+            while free and sent < len(items) and sent - due < window:
+                actor = free.pop(0)
+                running[actor.run.remote(fn, items[sent])] = (sent, actor)
+                sent += 1
+            if due in ready:
+                yield ready.pop(due)
+                due += 1
+                continue
+            done, _ = ray.wait(list(running), num_returns=1)
+            for ref in done:
+                k, actor = running.pop(ref)
+                ready[k] = ray.get(ref)  # a job's error is raised here, as Ray raised it in the actor
+                free.append(actor)
 
     def put(self, value):
         """`value` in the cluster's object store, for a factory to `ray.get` on each worker (kept until close)."""

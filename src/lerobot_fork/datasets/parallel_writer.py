@@ -10,6 +10,11 @@ episode order as the sequential writer does: every frame and stats.json equal th
 the split into data files differs. Video files are not parts: the caller cuts them (`video_cut`, a job per
 source file) and hands their per-episode metadata and stats to the Finisher, which puts them where the
 sequential writer does.
+
+A part's result travels back as plain metadata rows and its episodes' stats packed in one buffer
+(`PackedStats`): Ray's serializer treats every numpy array on its own, and the 80 small arrays of a Can-sized
+episode's stats cost about 3 ms an episode between the worker's put and the driver's get, a third of the
+episode's whole write (measured with 1,000 episodes: 3.1 s against 0.1 s packed).
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import pyarrow.parquet as pq
 from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
 from lerobot.datasets.feature_utils import get_hf_features_from_features
@@ -66,17 +72,76 @@ def prepare(staging: Path, repo_id: str, fps: int, features: dict, tasks, *, rob
     return meta, layout
 
 
+@dataclass(frozen=True)
+class PartRows:
+    """What a part wrote: one row of meta/episodes fields per episode and the episodes' stats, packed."""
+
+    rows: list  # [{episode_index, tasks, length, data/chunk_index, ...}]
+    stats: PackedStats
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+
+@dataclass(frozen=True)
+class PackedStats:
+    """Per-episode stats [{feature: {statistic: array}}] as one byte buffer, the episodes of each distinct layout
+    (keys, dtypes, shapes) one block of fixed-size records; `unpack` gives equal arrays (dtype, shape, bytes),
+    writable and contiguous. Stats holding anything but numeric numpy arrays stay as they are (`loose`)."""
+
+    layouts: tuple  # ((feature, statistic, dtype str, shape), ...) per distinct layout
+    which: tuple  # layout index per episode
+    data: bytes
+    loose: list | None = None
+
+    @classmethod
+    def pack(cls, stats: list[dict]) -> PackedStats:
+        if not all(isinstance(v, np.ndarray) and v.dtype.kind in "biuf" for s in stats for ft in s.values()
+                   for v in ft.values()):
+            return cls((), (), b"", list(stats))
+        layouts, which = {}, []
+        for s in stats:
+            layout = tuple((key, name, v.dtype.str, v.shape) for key, ft in s.items() for name, v in ft.items())
+            which.append(layouts.setdefault(layout, len(layouts)))
+        blocks = [[] for _ in layouts]
+        for s, index in zip(stats, which):
+            blocks[index].extend(np.ascontiguousarray(v).tobytes() for ft in s.values() for v in ft.values())
+        return cls(tuple(layouts), tuple(which), b"".join(b for block in blocks for b in block))
+
+    def unpack(self) -> list[dict]:
+        if self.loose is not None:
+            return self.loose
+        counts = np.bincount(np.asarray(self.which, dtype=np.int64), minlength=len(self.layouts))
+        buffer, offset, columns = bytearray(self.data), 0, []  # bytearray: writable arrays, as the originals
+        for index, layout in enumerate(self.layouts):
+            record = np.dtype([(f"f{j}", dtype, shape) for j, (_, _, dtype, shape) in enumerate(layout)])
+            n = int(counts[index])
+            records = np.frombuffer(buffer, record, n, offset)  # [n] records of this layout
+            offset += n * record.itemsize
+            columns.append([np.ascontiguousarray(records[f"f{j}"]) for j in range(len(layout))])  # [n, *shape]
+        seen, out = [0] * len(self.layouts), []
+        for index in self.which:
+            k, stats = seen[index], {}
+            seen[index] += 1
+            for (key, name, _, _), column in zip(self.layouts[index], columns[index]):
+                if key not in stats:
+                    stats[key] = {}
+                stats[key][name] = column[k, ...]  # [k, ...]: a 0-d array stays an array
+            out.append(stats)
+        return out
+
+
 def write_part(staging: Path, layout: Layout, part: int, episodes: Iterable[EpisodeArrays], first_episode: int,
-               first_index: int) -> list[dict]:
+               first_index: int) -> PartRows:
     """Write `episodes` (output episodes first_episode, first_episode + 1, ..., frames from global index
-    first_index on) as part `part`'s data file. Returns one row per episode: its meta/episodes fields and
-    "stats" (lerobot's per-episode stats)."""
+    first_index on) as part `part`'s data file. Returns their meta/episodes fields and lerobot's per-episode
+    stats."""
     hf_schema = get_hf_features_from_features(layout.all_features).arrow_schema
     chunk, file = divmod(int(part), layout.chunks_size)
     path = Path(staging) / layout.data_path.format(chunk_index=chunk, file_index=file)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.partial-{os.getpid()}")
-    rows, index, writer = [], int(first_index), None
+    rows, stats_of, index, writer = [], [], int(first_index), None
     try:
         for k, episode in enumerate(episodes):
             task = episode.get("task")
@@ -89,7 +154,8 @@ def write_part(staging: Path, layout: Layout, part: int, episodes: Iterable[Epis
             writer.write_table(table)
             rows.append({"episode_index": first_episode + k, "tasks": [task], "length": length,
                          "data/chunk_index": chunk, "data/file_index": file, "dataset_from_index": index,
-                         "dataset_to_index": index + length, "stats": stats})
+                         "dataset_to_index": index + length})
+            stats_of.append(stats)
             index += length
         if writer is not None:
             writer.close()
@@ -99,7 +165,7 @@ def write_part(staging: Path, layout: Layout, part: int, episodes: Iterable[Epis
         if writer is not None:
             writer.close()
         tmp.unlink(missing_ok=True)
-    return rows
+    return PartRows(rows, PackedStats.pack(stats_of))
 
 
 class Finisher:
@@ -112,23 +178,22 @@ class Finisher:
         self._episodes = _EpisodeMetaFiles(self.staging, meta)
         self._stats, self._example, self._next, self._frames = StatsFold(), None, 0, 0
 
-    def add(self, rows: list[dict]) -> None:
-        for row in rows:
-            if row["episode_index"] != self._next:
-                raise ForkError(f"the parts do not hold episodes 0..N-1 in order: episode {row['episode_index']} "
+    def add(self, part: PartRows) -> None:
+        for fields, stats in zip(part.rows, part.stats.unpack(), strict=True):
+            if fields["episode_index"] != self._next:
+                raise ForkError(f"the parts do not hold episodes 0..N-1 in order: episode {fields['episode_index']} "
                                 f"where {self._next} was due", file=self.staging)
-            stats, fields = row["stats"], {k: v for k, v in row.items() if k != "stats"}
             if self.videos is not None:  # as the sequential writer: video fields after the data placement
                 if self._next >= len(self.videos):
                     raise ForkError(f"videos made for {len(self.videos)} episodes only", episode=self._next)
-                fields |= dict(self.videos[self._next].meta)
+                fields = fields | dict(self.videos[self._next].meta)
                 merged = {**stats, **self.videos[self._next].stats}
                 stats = {k: merged[k] for k in self.meta.features if k in merged}  # feature order, as lerobot's
             self._example = stats
             self._episodes.append(fields | flatten_dict({"stats": stats}))
             self._stats.add(stats)
             self._next += 1
-            self._frames = int(row["dataset_to_index"])
+            self._frames = int(fields["dataset_to_index"])
 
     def close(self) -> None:
         self._episodes.close()
