@@ -212,3 +212,25 @@ def test_a_gpu_pass_on_a_cluster_without_gpus_is_a_clear_error(cluster):
 
     with RayEngine() as engine, pytest.raises(ForkError, match="0 GPUs"):
         list(engine.imap(dict, lambda context, item: item, [1], gpus=1))
+
+
+def test_passes_with_other_factories_run_on_the_same_actors_each_with_its_own_context(cluster):
+    """The actors start with the engine and live across passes; each job runs on its own pass's context, in
+    item order, however the jobs were spread over the actors."""
+    import functools
+    import os
+
+    from lerobot_fork.curation.engines import RayEngine
+
+    def job(context, item):
+        return context["name"], item, os.getpid()
+
+    with RayEngine(workers=2) as engine:
+        first = list(engine.imap(functools.partial(dict, name="a"), job, range(9)))
+        second = list(engine.imap(functools.partial(dict, name="b"), job, range(7)))
+        again = list(engine.imap(functools.partial(dict, name="a"), job, range(3)))
+    assert [(name, item) for name, item, _ in first] == [("a", k) for k in range(9)]
+    assert [(name, item) for name, item, _ in second] == [("b", k) for k in range(7)]
+    assert [(name, item) for name, item, _ in again] == [("a", k) for k in range(3)]
+    pids = {pid for *_, pid in first + second + again}
+    assert len(pids) <= 2 and os.getpid() not in pids

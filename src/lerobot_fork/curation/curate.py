@@ -118,38 +118,41 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
         raise ForkError(f"on_bad_pair must be 'error' or 'skip', got {config.on_bad_pair!r}")
     miner = config.miner()
     config = replace(config, rule=_check_rule(config.rule))
-    dataset = open_source_metadata(repo_id, root, progress=progress)  # metadata; frames one episode at a time
-    root, output_root = Path(dataset.root), Path(output_root)
-    if output_root.resolve() == root.resolve() or output_root.resolve().is_relative_to(root.resolve()):
-        raise ForkError("the output must not be the input dataset or lie inside it", file=output_root)
-    sidecar = read_sidecar(root) if (root / SIDECAR_PATH).is_file() else None
-    if sidecar is not None and len(sidecar["episodes"]) != dataset.meta.total_episodes:
-        raise ForkError(f"sidecar lists {len(sidecar['episodes'])} episodes, the dataset has "
-                        f"{dataset.meta.total_episodes}", file=root / SIDECAR_PATH)
-    if robomimic_rules and sidecar is None:
-        raise ForkError("--format robomimic needs the source HDF5 named by a `lerobot-fork convert` sidecar",
-                        file=root / SIDECAR_PATH)
-    warnings = list(sidecar.get("warnings", [])) if sidecar is not None else []
-    if robomimic_rules:
-        from lerobot_fork.curation.robomimic_export import check_source
+    # the engine first: a Ray engine's workers start (their imports) while this process opens the dataset;
+    # they end with the block
+    with make_engine(engine, ray_address, workers) as runner:
+        dataset = open_source_metadata(repo_id, root, progress=progress)  # metadata; frames one episode at a time
+        root, output_root = Path(dataset.root), Path(output_root)
+        if output_root.resolve() == root.resolve() or output_root.resolve().is_relative_to(root.resolve()):
+            raise ForkError("the output must not be the input dataset or lie inside it", file=output_root)
+        sidecar = read_sidecar(root) if (root / SIDECAR_PATH).is_file() else None
+        if sidecar is not None and len(sidecar["episodes"]) != dataset.meta.total_episodes:
+            raise ForkError(f"sidecar lists {len(sidecar['episodes'])} episodes, the dataset has "
+                            f"{dataset.meta.total_episodes}", file=root / SIDECAR_PATH)
+        if robomimic_rules and sidecar is None:
+            raise ForkError("--format robomimic needs the source HDF5 named by a `lerobot-fork convert` sidecar",
+                            file=root / SIDECAR_PATH)
+        warnings = list(sidecar.get("warnings", [])) if sidecar is not None else []
+        if robomimic_rules:
+            from lerobot_fork.curation.robomimic_export import check_source
 
-        if source_check:
-            check_source(Path(sidecar["source"]["file"]), sidecar["source"]["sha256"], sidecar=root / SIDECAR_PATH)
-        else:
-            warnings.append(f"file {sidecar['source']['file']}: not checked against the sha256 the sidecar "
-                            "recorded (--no-source-check); the robomimic export may differ from the LeRobot dataset")
-    episodes = list(range(dataset.meta.total_episodes))
-    lengths = episodes_column(dataset.meta.episodes, "length", np.int64)
-    quats, quat_source = _adapter_quaternions(dataset, sidecar, config)
-    roles = column_roles(dataset, state_keys=config.state_keys, action_keys=config.action_keys,
-                         quaternion_columns=quats, quaternion_source=quat_source,
-                         discrete_action_columns=config.discrete_action_columns, defer_discrete=True)
-    flags = flag_features(dataset)  # frame-level outcome features: summarized by the scan, labelled after it
-    label_args = {"labels_file": config.labels, "success_from": config.success_from, "sidecar": sidecar}
-    labels = None if flags else episode_labels(dataset, **label_args)  # no frames needed: errors before any work
-    features = {k: v for k, v in dataset.meta.features.items() if k not in DEFAULT_FEATURES}
-    video_keys = [k for k, ft in features.items() if ft["dtype"] == "video"]
-    with make_engine(engine, ray_address, workers) as runner:  # a Ray engine's workers end with the block
+            if source_check:
+                check_source(Path(sidecar["source"]["file"]), sidecar["source"]["sha256"],
+                             sidecar=root / SIDECAR_PATH)
+            else:
+                warnings.append(f"file {sidecar['source']['file']}: not checked against the sha256 the sidecar "
+                                "recorded (--no-source-check); the robomimic export may differ from the LeRobot dataset")
+        episodes = list(range(dataset.meta.total_episodes))
+        lengths = episodes_column(dataset.meta.episodes, "length", np.int64)
+        quats, quat_source = _adapter_quaternions(dataset, sidecar, config)
+        roles = column_roles(dataset, state_keys=config.state_keys, action_keys=config.action_keys,
+                             quaternion_columns=quats, quaternion_source=quat_source,
+                             discrete_action_columns=config.discrete_action_columns, defer_discrete=True)
+        flags = flag_features(dataset)  # frame-level outcome features: summarized by the scan, labelled after it
+        label_args = {"labels_file": config.labels, "success_from": config.success_from, "sidecar": sidecar}
+        labels = None if flags else episode_labels(dataset, **label_args)  # no frames needed: errors before any work
+        features = {k: v for k, v in dataset.meta.features.items() if k not in DEFAULT_FEATURES}
+        video_keys = [k for k, ft in features.items() if ft["dtype"] == "video"]
         latent = None if config.space == "state" else _latent_observations(dataset, config, progress, runner)
         frames_of = stream.EpisodeInputs(dataset, roles, config, latent)  # latent: {ep: [T, D]}
         factory = (lambda: frames_of) if runner.name == "local" else \

@@ -4,13 +4,16 @@ An engine maps a job over items and yields the results in item order. Each job i
 context (the source's metadata and reader, the column roles, the config) is built once per worker by a
 picklable factory, so workers open the dataset themselves and nothing large travels with the items.
 
-On Ray the workers are one pool of actors (`CurateWorker`, one CPU each) that lives across curate's passes:
+On Ray the workers are one pool of actors (`CurateWorker`, one CPU each), started with the engine (so that
+their imports, about 7 s a process, overlap the driver opening the dataset), that lives across curate's passes:
 scan, mine and write depend on each other (pairing needs every first frame, the rules every fork), so they
 cannot be one streaming Ray Data pipeline, and a Ray Data map per pass starts a fresh actor pool each time,
 every actor importing lerobot and opening the source again (measured at 10k pairs: 125 s of 293 s outside
 the passes' work). The items are job descriptions (a range of episodes, a batch of pairs), not data blocks:
-each worker reads its episodes' row groups itself. An actor that dies is restarted by Ray (its context built
-again) and its job run again; each job's output is written whole or not at all, so a rerun replaces it. The
+each worker reads its episodes' row groups itself. Each job names its factory (`key`), and an actor builds its
+context when that differs from the one it holds, so a pass with a new factory reuses the running processes. An
+actor that dies is restarted by Ray (its context built again on its next job) and its job run again; each
+job's output is written whole or not at all, so a rerun replaces it. The
 source must be reachable at the same path from every Ray node (one machine, or a shared file system).
 """
 
@@ -51,7 +54,7 @@ class LocalEngine(_Engine):
 
 class RayEngine(_Engine):
     """The Ray cluster at `address` (None: a local one started here, or the one already initialized) with
-    `workers` actors (None: the cluster's CPUs), started on first use and kept until `close`."""
+    `workers` actors (None: the cluster's CPUs), started here and kept until `close`."""
 
     name = "ray"
 
@@ -66,7 +69,8 @@ class RayEngine(_Engine):
                      **({} if address else {"num_cpus": workers}))
         cpus = int(ray.cluster_resources().get("CPU", 1))
         self.workers = max(1, min(int(workers or cpus), cpus))
-        self._actors, self._factory, self._objects = [], None, []
+        self._actors, self._gpus, self._objects = [], None, []
+        self._pool(0)  # started now, imports running while the driver goes on
 
     def imap(self, factory: Callable, fn: Callable, items: Iterable, *, desc: str = "", gpus: float = 0) -> Iterator:
         """fn(context, item) per item on the pool's actors, in item order; gpus: GPUs per actor (then as many
@@ -76,7 +80,8 @@ class RayEngine(_Engine):
         items = list(items)
         if not items:
             return
-        actors = self._pool(factory, gpus)
+        actors = self._pool(gpus)
+        key = factory.key() if hasattr(factory, "key") else pickle.dumps(factory)
         # Each actor holds QUEUED jobs, so that it starts the next one while the driver takes the last one's
         # result (Ray's ActorPool gives an actor its next job only once its result is taken in order: a wait
         # per job, and an actor that finishes ahead sits idle until the ones before it are taken). Results that
@@ -86,7 +91,7 @@ class RayEngine(_Engine):
         while due < len(items):
             while free and sent < len(items) and sent - due < window:
                 actor = free.pop(0)
-                running[actor.run.remote(fn, items[sent])] = (sent, actor)
+                running[actor.run.remote(factory, key, fn, items[sent])] = (sent, actor)
                 sent += 1
             if due in ready:
                 yield ready.pop(due)
@@ -106,11 +111,11 @@ class RayEngine(_Engine):
         self._objects.append(ref)
         return ref
 
-    def _pool(self, factory, gpus: float = 0) -> list:
+    def _pool(self, gpus: float = 0) -> list:
+        """The actors, with `gpus` GPUs each (a pool with another number is stopped first: its CPUs are needed)."""
         import ray
 
-        key = (gpus, factory.key() if hasattr(factory, "key") else pickle.dumps(factory))
-        if key != self._factory:
+        if gpus != self._gpus:
             self._stop_actors()
             n = self.workers
             if gpus:
@@ -120,7 +125,7 @@ class RayEngine(_Engine):
                                     "(--device cuda): add GPU nodes or use --device cpu", key="device")
                 n = min(n, int(have // gpus))
             worker = ray.remote(num_cpus=1, num_gpus=gpus, max_restarts=-1, max_task_retries=-1)(CurateWorker)
-            self._actors, self._factory = [worker.remote(factory) for _ in range(n)], key
+            self._actors, self._gpus = [worker.remote() for _ in range(n)], gpus
         return self._actors
 
     def _stop_actors(self) -> None:
@@ -128,20 +133,32 @@ class RayEngine(_Engine):
 
         for actor in self._actors:
             ray.kill(actor, no_restart=True)
-        self._actors, self._factory = [], None
+        self._actors, self._gpus = [], None
 
     def close(self) -> None:
         self._stop_actors()
         self._objects.clear()
 
 
+WORKER_IMPORTS = ("lerobot_fork.curation.stream", "lerobot_fork.datasets.parallel_writer",
+                  "lerobot_fork.datasets.source")  # what every pass's jobs import (lerobot, pyarrow, numpy)
+
+
 class CurateWorker:
-    """A Ray actor: builds the context once (again after a restart), then runs jobs on it."""
+    """A Ray actor: imports what the jobs need when it starts, builds a job's context from its factory when the
+    factory differs from the last one's (`key`; after a restart: on its next job), and runs jobs on it."""
 
-    def __init__(self, factory):
-        self.context = factory()
+    def __init__(self):
+        import importlib
 
-    def run(self, fn, item):
+        for name in WORKER_IMPORTS:
+            importlib.import_module(name)
+        self.key, self.context = None, None
+
+    def run(self, factory, key, fn, item):
+        if key != self.key:
+            self.key, self.context = None, None  # the old context freed before the new one is built
+            self.context, self.key = factory(), key
         return fn(self.context, item)
 
 
