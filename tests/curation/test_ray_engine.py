@@ -58,10 +58,21 @@ def test_ray_equals_local(cluster, synthetic, tmp_path, monkeypatch, preset):
     assert ds_b.meta.total_episodes == ds_a.meta.total_episodes and len(a["index"]) == len(b["index"])
     for key in a:
         np.testing.assert_array_equal(np.asarray(a[key]), np.asarray(b[key]), err_msg=key)
-    assert len(list((tmp_path / "b" / "data").glob("*/*.parquet"))) > 1
-    for ep in range(ds_a.meta.total_episodes):
-        for col in ("length", "dataset_from_index", "dataset_to_index"):
-            assert ds_a.meta.episodes[col][ep] == ds_b.meta.episodes[col][ep]
+    parts = len(list((tmp_path / "b" / "data").glob("*/*.parquet")))
+    assert parts > 1 and len(list((tmp_path / "b" / "meta/episodes").glob("*/*.parquet"))) == parts
+    _assert_same_episode_rows(ds_a, ds_b)
+
+
+def _assert_same_episode_rows(ds_a, ds_b):
+    """meta/episodes: the same columns in the same order and the same values, but for where the rows and the
+    frames are stored (the Ray engine writes a data file and a meta/episodes file per part)."""
+    def rows(ds):
+        table = ds.meta.episodes.data.table
+        return table.drop([c for c in table.column_names if c.startswith(("data/", "meta/episodes/"))])
+
+    assert ds_a.meta.episodes.column_names == ds_b.meta.episodes.column_names
+    assert rows(ds_a).schema == rows(ds_b).schema
+    assert rows(ds_a).to_pylist() == rows(ds_b).to_pylist()
 
 
 def _staged_data(parent, name):
@@ -198,10 +209,7 @@ def test_ray_curates_a_video_dataset_as_the_local_engine_does(cluster, tmp_path,
     ds_b, b = _frames(tmp_path / "b", "local/b")
     for key in a:
         np.testing.assert_array_equal(np.asarray(a[key]), np.asarray(b[key]), err_msg=key)
-    columns = [c for c in ds_a.meta.episodes.column_names if not c.startswith("data/")]
-    assert columns == [c for c in ds_b.meta.episodes.column_names if not c.startswith("data/")]
-    for col in columns:
-        assert list(ds_a.meta.episodes[col]) == list(ds_b.meta.episodes[col]), col
+    _assert_same_episode_rows(ds_a, ds_b)
     item_a, item_b = ds_a[len(ds_a) - 1], ds_b[len(ds_b) - 1]  # the last frame, decoded from the cut video
     np.testing.assert_array_equal(item_a["observation.images.top"].numpy(), item_b["observation.images.top"].numpy())
 

@@ -65,7 +65,10 @@ def test_packed_stats_keep_anything_else_as_it_is():
 
 @pytest.mark.parametrize("part_size", [1, 4, 13])
 def test_parts_and_finisher_equal_the_sequential_writer(tmp_path, part_size):
-    """Frames, meta/episodes (but for the data file placement), info and stats as write_lerobot_dataset's."""
+    """Frames, meta/episodes rows (their columns, order and types; but for the placement columns), info and
+    stats as write_lerobot_dataset's; a data file and a meta/episodes file per part; lerobot loads it."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
     episodes = make_episodes(13)
     reference = write_lerobot_dataset(tmp_path / "reference", "local/x", 20, FEATURES, episodes, progress=False)
     staging = tmp_path / "parts"
@@ -78,14 +81,21 @@ def test_parts_and_finisher_equal_the_sequential_writer(tmp_path, part_size):
     finisher.close()
 
     def read(root, pattern):
-        return pq.ParquetDataset(sorted(root.glob(pattern))).read().to_pylist()
+        return pq.ParquetDataset(sorted(root.glob(pattern))).read()
 
-    placement = {"data/chunk_index", "data/file_index"}
-    assert read(staging, "data/*/*.parquet") == read(reference, "data/*/*.parquet")
+    parts = -(-len(episodes) // part_size)
+    assert read(staging, "data/*/*.parquet").to_pylist() == read(reference, "data/*/*.parquet").to_pylist()
     found, expected = read(staging, "meta/episodes/*/*.parquet"), read(reference, "meta/episodes/*/*.parquet")
-    assert [{k: v for k, v in r.items() if k not in placement} for r in found] == \
-        [{k: v for k, v in r.items() if k not in placement} for r in expected]
-    assert len({(r["data/chunk_index"], r["data/file_index"]) for r in found}) == -(-len(episodes) // part_size)
+    assert found.schema == expected.schema
+    placement = [k for k in found.column_names if k.startswith(("data/", "meta/episodes/"))]
+    assert found.drop(placement).to_pylist() == expected.drop(placement).to_pylist()
+    for prefix in ("data", "meta/episodes"):
+        assert len(list(staging.glob(f"{prefix}/*/*.parquet"))) == parts
+        assert len({(r[f"{prefix}/chunk_index"], r[f"{prefix}/file_index"]) for r in found.to_pylist()}) == parts
+    assert not list(staging.rglob(".*partial*"))
     assert (staging / "meta/stats.json").read_text() == (reference / "meta/stats.json").read_text()
     info, expected_info = (json.loads((root / "meta/info.json").read_text()) for root in (staging, reference))
     assert info == expected_info
+    loaded = LeRobotDataset("local/x", root=staging)
+    assert loaded.meta.total_episodes == len(episodes) and len(loaded) == first_index
+    np.testing.assert_array_equal(loaded[first_index - 1][ACTION].numpy(), episodes[-1][ACTION][-1].astype(np.float32))

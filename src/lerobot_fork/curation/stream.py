@@ -323,9 +323,9 @@ def read_episodes(engine, factory, episodes, part: int = 100) -> list:
 def _write_job(inputs: EpisodeInputs, item) -> list[dict]:
     from lerobot_fork.datasets.parallel_writer import write_part
 
-    staging, layout, part, plan, first_episode, first_index = item
+    staging, layout, part, plan, first_episode, first_index, videos = item
     frames = (episode_frames(inputs.dataset, ep, keep, layout.features) for ep, keep in plan)
-    return write_part(Path(staging), layout, part, frames, first_episode, first_index)
+    return write_part(Path(staging), layout, part, frames, first_episode, first_index, videos)
 
 
 def write_parallel(engine, factory, dataset, staging: Path, repo_id: str, features: dict, plan, *,
@@ -343,11 +343,15 @@ def write_parallel(engine, factory, dataset, staging: Path, repo_id: str, featur
     tasks_of = episodes_column(dataset.meta.episodes, "tasks")
     meta, layout = prepare(staging, repo_id, dataset.meta.fps, features,
                            [tasks_of[ep][0] for ep, _ in plan], robot_type=robot_type)
+    cut = None if videos is None else list(videos(staging))  # one EpisodeVideos per curated episode
+    if cut is not None and len(cut) != len(plan):
+        raise ForkError(f"videos made for {len(cut)} of {len(plan)} episodes", file=staging)
     items, first_index = [], 0
     for k, a in enumerate(range(0, len(plan), part)):
-        items.append((str(staging), layout, k, plan[a:a + part], a, first_index))
+        items.append((str(staging), layout, k, plan[a:a + part], a, first_index,
+                      None if cut is None else cut[a:a + part]))
         first_index += sum(keep for _, keep in plan[a:a + part])
-    finisher = Finisher(staging, meta, None if videos is None else list(videos(staging)))
+    finisher = Finisher(staging, meta)
     with tqdm(total=len(plan), desc="write", unit="episode", disable=not progress) as bar:
         for result in engine.imap(factory, _write_job, items, desc="write"):  # in part order
             finisher.add(result)

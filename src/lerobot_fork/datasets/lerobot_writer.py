@@ -326,6 +326,12 @@ def _ordered_stats(stats: dict, features: dict, example: dict) -> dict:
             for key in ordered(stats, list(features))}
 
 
+def episode_meta_table(rows: list[dict]) -> pa.Table:
+    """meta/episodes rows as lerobot's metadata buffer becomes a table: arrays as lists, types inferred."""
+    return pa.Table.from_pydict({key: [row[key].tolist() if isinstance(row[key], np.ndarray) else row[key]
+                                       for row in rows] for key in rows[0]})
+
+
 class _EpisodeMetaFiles:
     """meta/episodes/*.parquet as LeRobotDatasetMetadata writes them: rows buffered and flushed as row
     groups of `metadata_buffer_size` (10), a new file when lerobot's size test says so."""
@@ -369,11 +375,7 @@ class _EpisodeMetaFiles:
     def _flush(self) -> None:
         if not self._buffer:
             return
-        columns = {
-            key: [row[key].tolist() if isinstance(row[key], np.ndarray) else row[key] for row in self._buffer]
-            for key in self._buffer[0]
-        }
-        table = pa.Table.from_pydict(columns)
+        table = episode_meta_table(self._buffer)
         if self._writer is None:
             path = self._path()
             path.parent.mkdir(parents=True, exist_ok=True)

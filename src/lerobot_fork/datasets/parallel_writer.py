@@ -1,26 +1,29 @@
 """Write a LeRobotDataset v3.0 in parts that can run anywhere (Ray tasks), then its metadata once.
 
-`write_lerobot_dataset` writes episodes one after another, and lerobot's file-size rule decides which data file
-each goes to, so no episode can be written before the one ahead of it. Here part k holds a contiguous run of
-output episodes whose global episode and frame indices the caller knows beforehand (from the kept lengths);
-each part writes its own data file (chunk k // chunks_size, file k % chunks_size) under a temporary name and
-renames it when complete, so a part that runs again (a retried task) replaces its file whole. `Finisher` then
-writes meta/episodes, info.json and stats.json with lerobot's functions, folding the per-episode stats in
-episode order as the sequential writer does: every frame and stats.json equal the sequential writer's, only
-the split into data files differs. Video files are not parts: the caller cuts them (`video_cut`, a job per
-source file) and hands their per-episode metadata and stats to the Finisher, which puts them where the
-sequential writer does.
+`write_lerobot_dataset` writes episodes one after another, and lerobot's file-size rule decides which file each
+goes to, so no episode can be written before the one ahead of it. Here part k holds a contiguous run of output
+episodes whose global episode and frame indices the caller knows beforehand (from the kept lengths); each part
+writes its own data file and its own meta/episodes file (both chunk k // chunks_size, file k % chunks_size),
+each under a temporary name renamed when complete, so a part that runs again (a retried task) replaces them
+whole. Its meta/episodes rows are the sequential writer's (same columns, order and types: lerobot's metadata
+buffer turned into a table, `lerobot_writer.episode_meta_table`), in one row group per part instead of lerobot's
+10 episodes, so the driver writes no row of it. `Finisher` then folds the per-episode stats in episode order as
+the sequential writer does and writes info.json and stats.json with lerobot's functions: every frame,
+meta/episodes row and stats.json equal the sequential writer's, only the split into files (the placement
+columns data/* and meta/episodes/*) differs. Video files are not parts: the caller cuts them first (`video_cut`,
+a job per source file) and hands each part its episodes' video metadata and stats, which the part puts where
+the sequential writer does.
 
-A part's result travels back as plain metadata rows and its episodes' stats packed in one buffer
+A part's result travels back as a few scalars per episode and its episodes' stats packed in one buffer
 (`PackedStats`): Ray's serializer treats every numpy array on its own, and the 80 small arrays of a Can-sized
 episode's stats cost about 3 ms an episode between the worker's put and the driver's get, a third of the
-episode's whole write (measured with 1,000 episodes: 3.1 s against 0.1 s packed).
+episode's whole write (measured with 1,000 episodes: 3.1 s against 0.3 s packed).
 """
 
 from __future__ import annotations
 
 import os
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,14 +32,15 @@ import pyarrow.parquet as pq
 from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
 from lerobot.datasets.feature_utils import get_hf_features_from_features
 from lerobot.datasets.io_utils import write_info, write_stats
+from lerobot.datasets.utils import DEFAULT_EPISODES_PATH
 from lerobot.utils.utils import flatten_dict
 
 from lerobot_fork.datasets.fast_stats import StatsFold
 from lerobot_fork.datasets.lerobot_writer import (
     EpisodeArrays,
     _checked_features,
-    _EpisodeMetaFiles,
     _ordered_stats,
+    episode_meta_table,
     episode_table,
 )
 from lerobot_fork.errors import ForkError
@@ -57,7 +61,7 @@ class Layout:
 def prepare(staging: Path, repo_id: str, fps: int, features: dict, tasks, *, robot_type=None):
     """Create the dataset's metadata at `staging` (lerobot's `LeRobotDatasetMetadata.create`, tasks in the order
     given) and return (meta, Layout) for the parts. Video features are declared here, their files made by the
-    caller (`Finisher(videos=)` takes their per-episode metadata); the parts write the other features."""
+    caller (`write_part(videos=)` takes their per-episode metadata); the parts write the other features."""
     features = _checked_features(features)
     video_keys = [k for k, ft in features.items() if ft["dtype"] == "video"]
     meta = LeRobotDatasetMetadata.create(repo_id, fps=fps, features=features, robot_type=robot_type, root=staging,
@@ -74,9 +78,9 @@ def prepare(staging: Path, repo_id: str, fps: int, features: dict, tasks, *, rob
 
 @dataclass(frozen=True)
 class PartRows:
-    """What a part wrote: one row of meta/episodes fields per episode and the episodes' stats, packed."""
+    """What a part wrote: per episode its index and its last frame's global index + 1, and its stats, packed."""
 
-    rows: list  # [{episode_index, tasks, length, data/chunk_index, ...}]
+    rows: list  # [(episode_index, dataset_to_index)]
     stats: PackedStats
 
     def __len__(self) -> int:
@@ -132,15 +136,17 @@ class PackedStats:
 
 
 def write_part(staging: Path, layout: Layout, part: int, episodes: Iterable[EpisodeArrays], first_episode: int,
-               first_index: int) -> PartRows:
+               first_index: int, videos: Sequence | None = None) -> PartRows:
     """Write `episodes` (output episodes first_episode, first_episode + 1, ..., frames from global index
-    first_index on) as part `part`'s data file. Returns their meta/episodes fields and lerobot's per-episode
-    stats."""
+    first_index on) as part `part`'s data file and meta/episodes file. videos: one `video_cut.EpisodeVideos` per
+    episode (its video files' metadata and stats), for a dataset with video features."""
     hf_schema = get_hf_features_from_features(layout.all_features).arrow_schema
     chunk, file = divmod(int(part), layout.chunks_size)
-    path = Path(staging) / layout.data_path.format(chunk_index=chunk, file_index=file)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.partial-{os.getpid()}")
+    paths = [Path(staging) / layout.data_path.format(chunk_index=chunk, file_index=file),
+             Path(staging) / DEFAULT_EPISODES_PATH.format(chunk_index=chunk, file_index=file)]
+    tmps = [path.with_name(f".{path.name}.partial-{os.getpid()}") for path in paths]
+    for path in paths:
+        path.parent.mkdir(parents=True, exist_ok=True)
     rows, stats_of, index, writer = [], [], int(first_index), None
     try:
         for k, episode in enumerate(episodes):
@@ -150,57 +156,59 @@ def write_part(staging: Path, layout: Layout, part: int, episodes: Iterable[Epis
             table, stats, length = episode_table(episode, layout.features, layout.all_features, hf_schema,
                                                  first_episode + k, index, layout.fps, layout.tasks.index(task))
             if writer is None:
-                writer = pq.ParquetWriter(tmp, schema=table.schema, compression="snappy", use_dictionary=True)
+                writer = pq.ParquetWriter(tmps[0], schema=table.schema, compression="snappy", use_dictionary=True)
             writer.write_table(table)
-            rows.append({"episode_index": first_episode + k, "tasks": [task], "length": length,
-                         "data/chunk_index": chunk, "data/file_index": file, "dataset_from_index": index,
-                         "dataset_to_index": index + length})
+            fields = {"episode_index": first_episode + k, "tasks": [task], "length": length,
+                      "data/chunk_index": chunk, "data/file_index": file, "dataset_from_index": index,
+                      "dataset_to_index": index + length}
+            if videos is not None:  # as the sequential writer: video fields after the data placement
+                if k >= len(videos):
+                    raise ForkError(f"videos made for {len(videos)} episodes of this part only",
+                                    episode=first_episode + k)
+                fields |= dict(videos[k].meta)
+                merged = {**stats, **videos[k].stats}
+                stats = {key: merged[key] for key in layout.all_features if key in merged}  # feature order
+            rows.append(fields | flatten_dict({"stats": stats})
+                        | {"meta/episodes/chunk_index": chunk, "meta/episodes/file_index": file})
             stats_of.append(stats)
             index += length
         if writer is not None:
             writer.close()
             writer = None
-            os.replace(tmp, path)
+            pq.write_table(episode_meta_table(rows), tmps[1], compression="snappy", use_dictionary=True)
+            for tmp, path in zip(tmps, paths):
+                os.replace(tmp, path)
     finally:
         if writer is not None:
             writer.close()
-        tmp.unlink(missing_ok=True)
-    return PartRows(rows, PackedStats.pack(stats_of))
+        for tmp in tmps:
+            tmp.unlink(missing_ok=True)
+    return PartRows([(row["episode_index"], row["dataset_to_index"]) for row in rows], PackedStats.pack(stats_of))
 
 
 class Finisher:
-    """meta/episodes, info.json and stats.json of the episodes the parts wrote, taken part by part in episode
-    order (`add`, as the parts' results arrive, so the driver folds stats while the workers still write), then
-    written by `close`."""
+    """info.json and stats.json of the episodes the parts wrote, taken part by part in episode order (`add`, as
+    the parts' results arrive, so the driver folds stats while the workers still write), written by `close`."""
 
-    def __init__(self, staging: Path, meta, videos=None):
-        self.staging, self.meta, self.videos = Path(staging), meta, videos  # videos: one EpisodeVideos per episode
-        self._episodes = _EpisodeMetaFiles(self.staging, meta)
+    def __init__(self, staging: Path, meta):
+        self.staging, self.meta = Path(staging), meta
         self._stats, self._example, self._next, self._frames = StatsFold(), None, 0, 0
 
     def add(self, part: PartRows) -> None:
-        for fields, stats in zip(part.rows, part.stats.unpack(), strict=True):
-            if fields["episode_index"] != self._next:
-                raise ForkError(f"the parts do not hold episodes 0..N-1 in order: episode {fields['episode_index']} "
-                                f"where {self._next} was due", file=self.staging)
-            if self.videos is not None:  # as the sequential writer: video fields after the data placement
-                if self._next >= len(self.videos):
-                    raise ForkError(f"videos made for {len(self.videos)} episodes only", episode=self._next)
-                fields = fields | dict(self.videos[self._next].meta)
-                merged = {**stats, **self.videos[self._next].stats}
-                stats = {k: merged[k] for k in self.meta.features if k in merged}  # feature order, as lerobot's
+        for (episode, to_index), stats in zip(part.rows, part.stats.unpack(), strict=True):
+            if episode != self._next:
+                raise ForkError(f"the parts do not hold episodes 0..N-1 in order: episode {episode} where "
+                                f"{self._next} was due", file=self.staging)
             self._example = stats
-            self._episodes.append(fields | flatten_dict({"stats": stats}))
-            self._stats.add(stats)
+            self._stats.add(stats)  # same fold as LeRobotDatasetMetadata.save_episode
             self._next += 1
-            self._frames = int(fields["dataset_to_index"])
+            self._frames = int(to_index)
 
     def close(self) -> None:
-        self._episodes.close()
         if not self._next:
             raise ForkError("the parts wrote no episode", file=self.staging)
         info = self.meta.info
-        info.total_episodes, info.total_frames = self._episodes.total_episodes, self._frames
+        info.total_episodes, info.total_frames = self._next, self._frames
         info.total_tasks = len(self.meta.tasks)
         info.splits = {"train": f"0:{info.total_episodes}"}
         write_info(info, self.staging)
