@@ -57,7 +57,8 @@ def test_packed_stats_unpack_to_the_same_arrays_across_layouts():
 
 
 def test_packed_stats_keep_anything_else_as_it_is():
-    stats = [{"x": {"mean": np.zeros(2), "note": "text"}}, {"x": {"mean": np.zeros(2, dtype=object)}}]
+    stats = [{"x": {"mean": np.zeros(2), "note": "text"}}, {"x": {"mean": np.zeros(2, dtype=object)}},
+             {"x": {"mean": np.zeros(2)}, "y": {}}, {}]
     for s in stats:
         packed = PackedStats.pack([s])
         assert packed.loose == [s] and packed.unpack()[0] is s

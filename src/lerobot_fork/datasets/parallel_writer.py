@@ -91,7 +91,8 @@ class PartRows:
 class PackedStats:
     """Per-episode stats [{feature: {statistic: array}}] as one byte buffer, the episodes of each distinct layout
     (keys, dtypes, shapes) one block of fixed-size records; `unpack` gives equal arrays (dtype, shape, bytes),
-    writable and contiguous. Stats holding anything but numeric numpy arrays stay as they are (`loose`)."""
+    writable and contiguous. Stats holding anything but numeric numpy arrays, or an empty dict, stay as they are
+    (`loose`)."""
 
     layouts: tuple  # ((feature, statistic, dtype str, shape), ...) per distinct layout
     which: tuple  # layout index per episode
@@ -100,9 +101,9 @@ class PackedStats:
 
     @classmethod
     def pack(cls, stats: list[dict]) -> PackedStats:
-        if not all(isinstance(v, np.ndarray) and v.dtype.kind in "biuf" for s in stats for ft in s.values()
-                   for v in ft.values()):
-            return cls((), (), b"", list(stats))
+        if not all(s and all(ft and all(isinstance(v, np.ndarray) and v.dtype.kind in "biuf" for v in ft.values())
+                             for ft in s.values()) for s in stats):
+            return cls((), (), b"", list(stats))  # (an empty dict would vanish from the layout)
         layouts, which = {}, []
         for s in stats:
             layout = tuple((key, name, v.dtype.str, v.shape) for key, ft in s.items() for name, v in ft.items())
