@@ -273,18 +273,13 @@ def _write_episodes(
                 meta.save_episode_tasks([task])  # lerobot writes meta/tasks.parquet
             table, stats, length = episode_table(episode, array_features, all_features, hf_schema, episode_index,
                                                  data.total_frames, fps, meta.get_task_index(task))
-            extra = {}
-            if videos is not None:
-                if episode_index >= len(videos):
-                    raise ForkError(f"videos made for {len(videos)} episodes only", episode=episode_index)
-                extra = dict(videos[episode_index].meta)
-                stats.update(videos[episode_index].stats)
-                stats = {k: stats[k] for k in all_features if k in stats}  # feature order, as lerobot's
+            if videos is not None and episode_index >= len(videos):
+                raise ForkError(f"videos made for {len(videos)} episodes only", episode=episode_index)
             placement = data.append(table)
-            episode_meta.append(
-                {"episode_index": episode_index, "tasks": [task], "length": length, **placement, **extra}
-                | flatten_dict({"stats": stats})
-            )
+            row, stats = episode_meta_row({"episode_index": episode_index, "tasks": [task], "length": length,
+                                           **placement}, stats, None if videos is None else videos[episode_index],
+                                          all_features)
+            episode_meta.append(row)
             # same fold as LeRobotDatasetMetadata.save_episode, so the floats match the add_frame loop
             dataset_stats.add(stats)
         if dataset_stats.result() is None:
@@ -324,6 +319,17 @@ def _ordered_stats(stats: dict, features: dict, example: dict) -> dict:
 
     return {key: {name: stats[key][name] for name in ordered(stats[key], list(example.get(key, ())))}
             for key in ordered(stats, list(features))}
+
+
+def episode_meta_row(fields: dict, stats: dict, video, features: dict) -> tuple[dict, dict]:
+    """An episode's meta/episodes row without its meta/episodes placement (`fields`, then its video files'
+    fields, then its flattened stats) and its stats, `video` (a video_cut.EpisodeVideos, or None) merged in
+    in lerobot's feature order."""
+    if video is not None:
+        fields = fields | dict(video.meta)
+        merged = {**stats, **video.stats}
+        stats = {k: merged[k] for k in features if k in merged}
+    return fields | flatten_dict({"stats": stats}), stats
 
 
 def episode_meta_table(rows: list[dict]) -> pa.Table:

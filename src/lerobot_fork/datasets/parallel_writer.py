@@ -33,13 +33,13 @@ from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
 from lerobot.datasets.feature_utils import get_hf_features_from_features
 from lerobot.datasets.io_utils import write_info, write_stats
 from lerobot.datasets.utils import DEFAULT_EPISODES_PATH
-from lerobot.utils.utils import flatten_dict
 
 from lerobot_fork.datasets.fast_stats import StatsFold
 from lerobot_fork.datasets.lerobot_writer import (
     EpisodeArrays,
     _checked_features,
     _ordered_stats,
+    episode_meta_row,
     episode_meta_table,
     episode_table,
 )
@@ -162,15 +162,10 @@ def write_part(staging: Path, layout: Layout, part: int, episodes: Iterable[Epis
             fields = {"episode_index": first_episode + k, "tasks": [task], "length": length,
                       "data/chunk_index": chunk, "data/file_index": file, "dataset_from_index": index,
                       "dataset_to_index": index + length}
-            if videos is not None:  # as the sequential writer: video fields after the data placement
-                if k >= len(videos):
-                    raise ForkError(f"videos made for {len(videos)} episodes of this part only",
-                                    episode=first_episode + k)
-                fields |= dict(videos[k].meta)
-                merged = {**stats, **videos[k].stats}
-                stats = {key: merged[key] for key in layout.all_features if key in merged}  # feature order
-            rows.append(fields | flatten_dict({"stats": stats})
-                        | {"meta/episodes/chunk_index": chunk, "meta/episodes/file_index": file})
+            if videos is not None and k >= len(videos):
+                raise ForkError(f"videos made for {len(videos)} episodes of this part only", episode=first_episode + k)
+            row, stats = episode_meta_row(fields, stats, None if videos is None else videos[k], layout.all_features)
+            rows.append(row | {"meta/episodes/chunk_index": chunk, "meta/episodes/file_index": file})
             stats_of.append(stats)
             index += length
         if writer is not None:
