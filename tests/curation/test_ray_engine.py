@@ -242,3 +242,24 @@ def test_passes_with_other_factories_run_on_the_same_actors_each_with_its_own_co
     assert [(name, item) for name, item, _ in again] == [("a", k) for k in range(3)]
     pids = {pid for *_, pid in first + second + again}
     assert len(pids) <= 2 and os.getpid() not in pids
+
+
+def test_a_failed_job_stops_the_other_jobs_before_the_error_reaches_the_caller(cluster, tmp_path):
+    """When a job raises, the jobs queued or running beside it are stopped before imap raises, so none of them
+    writes after the caller has cleaned up (curate removes its staging folder as the error passes)."""
+    import time
+
+    from lerobot_fork.curation.engines import RayEngine
+
+    def job(folder, item):
+        if item == 0:
+            raise ValueError("part 0 is bad")
+        time.sleep(2)
+        (tmp_path / f"{item}.done").write_text("late")
+
+    with RayEngine(workers=2) as engine:
+        with pytest.raises(ValueError, match="part 0 is bad"):
+            list(engine.imap(dict, job, range(6)))
+        time.sleep(4)  # long enough for every job sent to have finished, had it not been stopped
+        assert not list(tmp_path.glob("*.done"))
+        assert list(engine.imap(dict, lambda context, item: item, range(3))) == [0, 1, 2]  # actors started again

@@ -100,3 +100,40 @@ def test_parts_and_finisher_equal_the_sequential_writer(tmp_path, part_size):
     loaded = LeRobotDataset("local/x", root=staging)
     assert loaded.meta.total_episodes == len(episodes) and len(loaded) == first_index
     np.testing.assert_array_equal(loaded[first_index - 1][ACTION].numpy(), episodes[-1][ACTION][-1].astype(np.float32))
+
+
+def test_a_part_whose_worker_was_killed_mid_write_is_rewritten_and_its_leftovers_removed(tmp_path, monkeypatch):
+    """A worker killed mid-part (SIGKILL: no `finally` runs) leaves its temporary file; the retry writes the part
+    under its own name, and Finisher.close removes the leftover, so the output equals the sequential writer's."""
+    import multiprocessing
+    import os
+    import signal
+
+    from lerobot_fork.datasets import parallel_writer
+
+    episodes = make_episodes(4)
+    reference = write_lerobot_dataset(tmp_path / "reference", "local/x", 20, FEATURES, episodes, progress=False)
+    staging = tmp_path / "parts"
+    meta, layout = prepare(staging, "local/x", 20, FEATURES, [e["task"] for e in episodes])
+    real = parallel_writer.episode_table
+
+    def killed_on_the_second_episode(episode, *args):
+        if episode is episodes[1]:
+            os.kill(os.getpid(), signal.SIGKILL)
+        return real(episode, *args)
+
+    monkeypatch.setattr(parallel_writer, "episode_table", killed_on_the_second_episode)
+    child = multiprocessing.get_context("fork").Process(target=write_part, args=(staging, layout, 0, episodes, 0, 0))
+    child.start()
+    child.join()
+    assert child.exitcode == -signal.SIGKILL
+    left = list(staging.rglob(".*partial*"))
+    assert [p.name for p in left] == [f".file-000.parquet.partial-{child.pid}"]
+    monkeypatch.setattr(parallel_writer, "episode_table", real)
+    finisher = Finisher(staging, meta)
+    finisher.add(write_part(staging, layout, 0, episodes, 0, 0))  # the retry, in another process
+    assert list(staging.rglob(".*partial*")) == left  # not its own: the killed worker's
+    finisher.close()
+    assert not list(staging.rglob(".*partial*"))
+    found = pq.ParquetDataset(sorted(staging.glob("data/*/*.parquet"))).read()
+    assert found.to_pylist() == pq.ParquetDataset(sorted(reference.glob("data/*/*.parquet"))).read().to_pylist()

@@ -26,6 +26,7 @@ from lerobot_fork.errors import ForkError
 
 ENGINES = ("local", "ray")
 QUEUED = 2  # jobs waiting on or running in each Ray actor
+STOP_WAIT_S = 30  # how long a failed pass waits for its killed actors' jobs to end
 
 
 class _Engine:
@@ -88,20 +89,26 @@ class RayEngine(_Engine):
         # come ahead of order wait here, at most `window` jobs beyond the one due.
         free = [actor for _ in range(QUEUED) for actor in actors]
         window, running, ready, due, sent = 2 * len(free), {}, {}, 0, 0
-        while due < len(items):
-            while free and sent < len(items) and sent - due < window:
-                actor = free.pop(0)
-                running[actor.run.remote(factory, key, fn, items[sent])] = (sent, actor)
-                sent += 1
-            if due in ready:
-                yield ready.pop(due)
-                due += 1
-                continue
-            done, _ = ray.wait(list(running), num_returns=1)
-            for ref in done:
-                k, actor = running.pop(ref)
-                ready[k] = ray.get(ref)  # a job's error is raised here, as Ray raised it in the actor
-                free.append(actor)
+        try:
+            while due < len(items):
+                while free and sent < len(items) and sent - due < window:
+                    actor = free.pop(0)
+                    running[actor.run.remote(factory, key, fn, items[sent])] = (sent, actor)
+                    sent += 1
+                if due in ready:
+                    yield ready.pop(due)
+                    due += 1
+                    continue
+                done, _ = ray.wait(list(running), num_returns=1)
+                for ref in done:
+                    k, actor = running.pop(ref)
+                    ready[k] = ray.get(ref)  # a job's error is raised here, as Ray raised it in the actor
+                    free.append(actor)
+        except BaseException:  # a job failed, or the caller stopped: no job may go on writing after this
+            if running:
+                self._stop_actors()  # (started again on the next pass)
+                ray.wait(list(running), num_returns=len(running), timeout=STOP_WAIT_S)  # until they are gone
+            raise
 
     def put(self, value):
         """`value` in the cluster's object store, for a factory to `ray.get` on each worker (kept until close)."""

@@ -23,6 +23,7 @@ episode's whole write (measured with 1,000 episodes: 3.1 s against 0.3 s packed)
 from __future__ import annotations
 
 import os
+import re
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,7 +33,7 @@ import pyarrow.parquet as pq
 from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
 from lerobot.datasets.feature_utils import get_hf_features_from_features
 from lerobot.datasets.io_utils import write_info, write_stats
-from lerobot.datasets.utils import DEFAULT_EPISODES_PATH
+from lerobot.datasets.utils import DATA_DIR, DEFAULT_EPISODES_PATH, EPISODES_DIR
 
 from lerobot_fork.datasets.fast_stats import StatsFold
 from lerobot_fork.datasets.lerobot_writer import (
@@ -182,6 +183,19 @@ def write_part(staging: Path, layout: Layout, part: int, episodes: Iterable[Epis
     return PartRows([(row["episode_index"], row["dataset_to_index"]) for row in rows], PackedStats.pack(stats_of))
 
 
+_PART_TMP = re.compile(r"\..+\.partial-\d+")  # write_part's temporary names: .<file>.partial-<pid>
+
+
+def remove_killed_parts_files(staging: Path) -> list[Path]:
+    """Remove the temporary files that write_part's killed workers left under `staging` (a killed process runs
+    no `finally`; its retry wrote the part under its own pid). Call it once every part has finished."""
+    gone = [p for folder in (DATA_DIR, EPISODES_DIR)
+            for p in (Path(staging) / folder).rglob(".*.partial-*") if _PART_TMP.fullmatch(p.name)]
+    for path in gone:
+        path.unlink(missing_ok=True)
+    return gone
+
+
 class Finisher:
     """info.json and stats.json of the episodes the parts wrote, taken part by part in episode order (`add`, as
     the parts' results arrive, so the driver folds stats while the workers still write), written by `close`."""
@@ -203,6 +217,7 @@ class Finisher:
     def close(self) -> None:
         if not self._next:
             raise ForkError("the parts wrote no episode", file=self.staging)
+        remove_killed_parts_files(self.staging)
         info = self.meta.info
         info.total_episodes, info.total_frames = self._next, self._frames
         info.total_tasks = len(self.meta.tasks)
