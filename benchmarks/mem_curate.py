@@ -1,0 +1,128 @@
+"""Where a local curate's resident memory goes: live memory against memory glibc keeps after it is freed, and what
+an open Parquet writer holds per row group.
+
+    # a local curate in this process: RSS when the write starts, when it ends (its files closed) and at the end,
+    # each before and after malloc_trim (what is left after it is live; the rest was freed and kept by glibc),
+    # and the peak RSS of each phase (sampled every 0.1 s)
+    HF_HUB_OFFLINE=1 .venv/bin/python benchmarks/mem_curate.py curate outputs/bench_scale/synthetic_10000
+    # an open ParquetWriter's memory as it writes a file's rows again in row groups of --rows (lerobot's layouts:
+    # meta/episodes 10 episodes a group, data one episode a group)
+    .venv/bin/python benchmarks/mem_curate.py writer OUT/meta/episodes/chunk-000/file-000.parquet --rows 10
+
+glibc only (malloc_trim); Linux only (RSS from psutil).
+"""
+
+from __future__ import annotations
+
+import argparse
+import ctypes
+import gc
+import shlex
+import sys
+import tempfile
+import threading
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+
+import psutil
+
+_LIBC = ctypes.CDLL("libc.so.6")
+
+
+def _rss() -> float:
+    return psutil.Process().memory_info().rss / 1e6
+
+
+def _live() -> tuple[float, float]:
+    """(RSS, RSS after gc and malloc_trim) in MB."""
+    before = _rss()
+    gc.collect()
+    _LIBC.malloc_trim(0)
+    return before, _rss()
+
+
+def curate_memory(source: Path, labels: Path) -> None:
+    import lerobot_fork.datasets.lerobot_writer as writer
+    from lerobot_fork.curation.curate import CurateConfig, curate
+
+    phase, peak, stop = ["open, scan, mine"], {}, threading.Event()
+
+    def sample():
+        while not stop.is_set():
+            peak[phase[0]] = max(peak.get(phase[0], 0.0), _rss())
+            time.sleep(0.1)
+
+    def mark(name):
+        rss, live = _live()
+        print(f"{name}: RSS {rss:.0f} MB, live {live:.0f} MB (after malloc_trim)", flush=True)
+
+    real = writer.write_lerobot_dataset
+
+    def write(*args, before_publish=None, **kwargs):
+        mark("write starts")
+        phase[0] = "write"
+
+        def publish(staging):
+            phase[0] = "publish"
+            mark("write ends (its files closed)")
+            return before_publish(staging)
+
+        return real(*args, before_publish=publish, **kwargs)
+
+    writer.write_lerobot_dataset = write  # curate imports it from the module when it runs
+    threading.Thread(target=sample, daemon=True).start()
+    start = time.perf_counter()
+    with tempfile.TemporaryDirectory() as out:
+        curate(f"local/{source.name}", source, "local/out", Path(out) / "out", CurateConfig(labels=str(labels)),
+               progress=False, report=False)
+        stop.set()
+        mark("curate done")
+    print(f"wall {time.perf_counter() - start:.0f} s; peak RSS by phase: "
+          + ", ".join(f"{k} {v:.0f} MB" for k, v in peak.items()))
+
+
+def writer_memory(path: Path, rows: int) -> None:
+    import pyarrow.parquet as pq
+
+    with pq.ParquetFile(path) as handle:
+        table, groups = handle.read(), handle.metadata.num_row_groups
+    n = -(-table.num_rows // rows)
+    print(f"{path}: {table.num_rows} rows, {table.num_columns} columns, {groups} row groups; rewritten in {n} "
+          f"groups of {rows}")
+    with tempfile.TemporaryDirectory() as tmp:
+        out = pq.ParquetWriter(Path(tmp) / "x.parquet", table.schema, compression="snappy", use_dictionary=True)
+        out.write_table(table.slice(0, rows))
+        base = _live()[1]
+        for k in range(1, n):
+            out.write_table(table.slice(k * rows, rows))
+            if (k + 1) % max(1, n // 4) == 0 or k == n - 1:
+                print(f"  {k + 1} groups written: the open writer holds +{_live()[1] - base:.0f} MB", flush=True)
+        out.close()
+        print(f"  closed: +{_live()[1] - base:.0f} MB")
+
+
+def main(argv=None) -> int:
+    from lerobot_fork.provenance import code_revision
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    sub = ap.add_subparsers(dest="what", required=True)
+    c = sub.add_parser("curate")
+    c.add_argument("source", type=Path, help="a LeRobotDataset folder with <name>_labels.parquet beside it")
+    w = sub.add_parser("writer")
+    w.add_argument("parquet", type=Path)
+    w.add_argument("--rows", type=int, default=10)
+    args = ap.parse_args(argv)
+    revision = code_revision()
+    print(f"$ {shlex.join(['benchmarks/mem_curate.py', *(sys.argv[1:] if argv is None else argv)])}   # "
+          f"{datetime.now(timezone.utc):%Y-%m-%dT%H:%M:%SZ}, {revision['git_commit'][:7]}"
+          f"{' (dirty)' if revision.get('dirty') else ''}")
+    if args.what == "curate":
+        curate_memory(args.source, args.source.with_name(f"{args.source.name}_labels.parquet"))
+    else:
+        writer_memory(args.parquet, args.rows)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
