@@ -99,7 +99,8 @@ def writer_memory(path: Path, rows: int) -> None:
             if (k + 1) % max(1, n // 4) == 0 or k == n - 1:
                 print(f"  {k + 1} groups written: the open writer holds +{_live()[1] - base:.0f} MB", flush=True)
         out.close()
-        print(f"  closed: +{_live()[1] - base:.0f} MB")
+        del out
+        print(f"  closed and let go: +{_live()[1] - base:.0f} MB")
 
 
 def main(argv=None) -> int:
