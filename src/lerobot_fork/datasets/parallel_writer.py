@@ -137,6 +137,9 @@ class PackedStats:
         return out
 
 
+_PART_TMP_MARK = ".partial-"  # a part's files are written as .<file>.partial-<pid>, then renamed
+
+
 def write_part(staging: Path, layout: Layout, part: int, episodes: Iterable[EpisodeArrays], first_episode: int,
                first_index: int, videos: Sequence | None = None) -> PartRows:
     """Write `episodes` (output episodes first_episode, first_episode + 1, ..., frames from global index
@@ -146,7 +149,7 @@ def write_part(staging: Path, layout: Layout, part: int, episodes: Iterable[Epis
     chunk, file = divmod(int(part), layout.chunks_size)
     paths = [Path(staging) / layout.data_path.format(chunk_index=chunk, file_index=file),
              Path(staging) / DEFAULT_EPISODES_PATH.format(chunk_index=chunk, file_index=file)]
-    tmps = [path.with_name(f".{path.name}.partial-{os.getpid()}") for path in paths]
+    tmps = [path.with_name(f".{path.name}{_PART_TMP_MARK}{os.getpid()}") for path in paths]
     for path in paths:
         path.parent.mkdir(parents=True, exist_ok=True)
     rows, stats_of, index, writer = [], [], int(first_index), None
@@ -183,17 +186,14 @@ def write_part(staging: Path, layout: Layout, part: int, episodes: Iterable[Epis
     return PartRows([(row["episode_index"], row["dataset_to_index"]) for row in rows], PackedStats.pack(stats_of))
 
 
-_PART_TMP = re.compile(r"\..+\.partial-\d+")  # write_part's temporary names: .<file>.partial-<pid>
-
-
-def remove_killed_parts_files(staging: Path) -> list[Path]:
+def remove_killed_parts_files(staging: Path) -> None:
     """Remove the temporary files that write_part's killed workers left under `staging` (a killed process runs
     no `finally`; its retry wrote the part under its own pid). Call it once every part has finished."""
-    gone = [p for folder in (DATA_DIR, EPISODES_DIR)
-            for p in (Path(staging) / folder).rglob(".*.partial-*") if _PART_TMP.fullmatch(p.name)]
-    for path in gone:
-        path.unlink(missing_ok=True)
-    return gone
+    name = re.compile(r"\..+" + re.escape(_PART_TMP_MARK) + r"\d+")  # .<file>.partial-<pid>
+    for folder in (DATA_DIR, EPISODES_DIR):
+        for path in list((Path(staging) / folder).rglob(f".*{_PART_TMP_MARK}*")):
+            if name.fullmatch(path.name):
+                path.unlink(missing_ok=True)
 
 
 class Finisher:
