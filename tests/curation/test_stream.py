@@ -118,8 +118,9 @@ def test_the_scan_keeps_first_frames_not_whole_episodes(synthetic):
     source = open_source_metadata("local/syn", root, progress=False)
     inputs = stream.EpisodeInputs(source, column_roles(source), CurateConfig())
     scan = stream.scan(LocalEngine(), lambda: inputs, inputs, range(source.meta.total_episodes), progress=False)
-    assert len(scan.first_states) == source.meta.total_episodes
-    assert all(v.base is None and v.shape == (6,) for v in scan.first_states.values())
+    assert scan.first_states.shape == (source.meta.total_episodes, 6) and scan.first_states.base is None
+    for ep in (0, source.meta.total_episodes - 1):
+        np.testing.assert_array_equal(scan.first_states[ep], inputs.raw(ep)[0][0])
     assert not [c for c in source.meta.episodes.column_names if c.startswith("stats/")]
 
 

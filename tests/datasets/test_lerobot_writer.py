@@ -50,14 +50,17 @@ def files_of(root: Path) -> list[Path]:
     return sorted(p.relative_to(root) for p in root.rglob("*") if p.is_file())
 
 
-@pytest.mark.parametrize("with_image", [False, True])
-def test_output_equals_lerobots_add_frame_loop(tmp_path, with_image):
+@pytest.mark.parametrize("with_image,buffer", [(False, 10), (True, 10), (False, 4)])
+def test_output_equals_lerobots_add_frame_loop(tmp_path, with_image, buffer):
     features, episodes = (
         make_features(with_image),
         make_episodes(13, with_image),
-    )  # 13: two episode row groups
-    reference = write_with_add_frame(tmp_path / "reference", "local/x", 20, features, episodes)
-    fast = write_lerobot_dataset(tmp_path / "fast", "local/x", 20, features, episodes)
+    )  # 13: two episode row groups (four with lerobot's metadata_buffer_size 4)
+    reference = write_with_add_frame(tmp_path / "reference", "local/x", 20, features, episodes,
+                                     metadata_buffer_size=buffer)
+    fast = write_lerobot_dataset(tmp_path / "fast", "local/x", 20, features, episodes, metadata_buffer_size=buffer)
+    groups = pq.ParquetFile(fast / "meta/episodes/chunk-000/file-000.parquet").metadata.num_row_groups
+    assert groups == -(-13 // buffer)
 
     assert files_of(fast) == files_of(reference)
     for name in files_of(reference):

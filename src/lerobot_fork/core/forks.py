@@ -55,7 +55,7 @@ class PairFork:
                            else getattr(self, name) for name in self.__dataclass_fields__})
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)  # slots: one per mined pair, kept until the table is written
 class ForkSummary:
     """A PairFork's scalars, what the truncation table keeps of each pair (no signal arrays)."""
 

@@ -13,7 +13,7 @@ import numpy as np
 from lerobot_fork.errors import ForkError
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)  # slots: one per train pair (80 B instead of 340 B with a __dict__)
 class FailureFork:
     """One train pair as the rules see it."""
 

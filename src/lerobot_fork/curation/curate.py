@@ -188,6 +188,7 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
         forks, report_forks, calibration = stream.mine_in_batches(usable, frames_of, miner, successes,
                                                                   progress=progress, engine=runner, factory=factory,
                                                                   roles=roles)
+        del successes  # up to CALIBRATION_SUCCESSES episodes' arrays (30 MB at Can size): the calibration is learnt
 
         train = set(forks) if config.train_pairs is None else set(config.train_pairs) & set(forks)
         unknown = set(config.train_pairs or ()) - {pid for pid, *_ in ep_pairs.pairs}
@@ -262,7 +263,8 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
         if runner.name == "local":
             write_lerobot_dataset(output_root, output_repo_id, dataset.meta.fps, features, _Sized(frames, len(plan)),
                                   robot_type=dataset.meta.robot_type, overwrite=overwrite, before_publish=publish,
-                                  videos=videos if video_keys else None, progress=progress)
+                                  videos=videos if video_keys else None, progress=progress,
+                                  metadata_buffer_size=stream.METADATA_BUFFER)
         else:
             from lerobot_fork.datasets.lerobot_writer import staged_directory
 
@@ -296,11 +298,11 @@ class _Sized:
         return iter(self._make())
 
 
-def episode_records(labels, first_states: dict, sidecar: dict | None) -> list[dict]:
+def episode_records(labels, first_states: np.ndarray, sidecar: dict | None) -> list[dict]:
     """One record per episode (episode_index, success, role, pair_id, init_state, and the sidecar's fields with the
     generator's ground truth where there is one). Pair ids: the labels file's, else the sidecar's. Initial state: the sidecar's
     (the simulator state) where there is one, else the first frame of the mined state columns (`first_states`,
-    {episode: [D]})."""
+    [E, D], row e episode e)."""
     side = {r["episode_index"]: r for r in sidecar["episodes"]} if sidecar is not None else {}
     pair_ids = labels.pair_ids
     if pair_ids is None and side and all(r["pair_id"] is not None for r in side.values()):

@@ -27,12 +27,16 @@ CALIBRATION_SUCCESSES = 1000  # the null of `auto`: this many successes at most 
 MINE_BATCH = 512  # pairs mined per call
 SCAN_PART = 2000  # episodes per scan job
 WRITE_PART = 1000  # curated episodes per data file written by a parallel part
+# episodes per meta/episodes row group of the local engine's output (lerobot's metadata_buffer_size; the parallel
+# parts write one group per part): lerobot's 10 would hold 88 KB a group in the open writer, 280 MB per file
+METADATA_BUFFER = WRITE_PART
 REPORT_PAIRS = 1000  # pairs whose signals the report's curves choose from
 
 
 @dataclass(frozen=True)
 class Scan:
-    first_states: dict  # {episode: [D] float64} first frame of the mined state columns
+    first_states: np.ndarray  # [E, D] float64 first frame of the mined state columns, row k: the k-th episode
+    #                           scanned (curate scans every episode in order: row e is episode e)
     warnings: list  # one line each
     flags: dict  # {feature: {episode: float}} next.success: 1.0 where any frame is true; next.reward: the last
     discrete: list | None  # action columns with at most `max_distinct` values (None: not asked)
@@ -40,7 +44,7 @@ class Scan:
 
 @dataclass
 class ScanPart:
-    first_states: dict
+    first_states: np.ndarray  # [n, D] of the part's episodes
     checks: tuple  # (state Warnings, action Warnings)
     flags: dict
     distinct: dict | None  # {action column: its distinct values}, columns past the cap dropped
@@ -166,7 +170,7 @@ class EpisodeInputs:
         from lerobot_fork.curation.roles import merge_distinct
         from lerobot_fork.datasets.plausibility import Warnings
 
-        first, checks, found = {}, (Warnings(), Warnings()), {key: {} for key in flags}
+        first, checks, found = [], (Warnings(), Warnings()), {key: {} for key in flags}
         distinct = None if max_distinct is None else {j: np.empty(0) for j in range(sum(self._widths[1]))}
         for ep in episodes:
             rows = self.reader.table(ep)  # every column decoded: a damaged file is named here
@@ -174,7 +178,7 @@ class EpisodeInputs:
             act = self.reader.columns(ep, self.roles.action_keys, rows=rows)
             self._check(ep, state, self.roles.state_keys, self._widths[0], checks[0])
             self._check(ep, act, self.roles.action_keys, self._widths[1], checks[1])
-            first[ep] = state[0].copy()  # not a view: it would keep the whole episode alive
+            first.append(state[0])  # stacked below: a copy, keeping no episode alive
             for key in flags:
                 values = self.reader.columns(ep, [key], rows=rows).reshape(-1)  # [T]
                 if not np.all(np.isfinite(values)):
@@ -182,7 +186,7 @@ class EpisodeInputs:
                 found[key][ep] = float(np.any(values != 0)) if key == SUCCESS_FEATURE else float(values[-1])
             if distinct is not None:
                 distinct = merge_distinct(distinct, {j: act[:, j] for j in distinct}, max_distinct)
-        return ScanPart(first, checks, found, distinct)
+        return ScanPart(np.stack(first) if first else np.empty((0, sum(self._widths[0]))), checks, found, distinct)
 
     def dtype_lines(self) -> tuple[list, list]:
         """Warnings for mined features stored in a narrow dtype: (state lines, action lines)."""
@@ -228,11 +232,11 @@ def scan(engine, factory, inputs: EpisodeInputs, episodes, *, flags=(), max_dist
     episodes, flags = list(episodes), tuple(flags)
     items = [(episodes[r.start:r.stop], flags, max_distinct)
              for r in chunks(len(episodes), SCAN_PART if part is None else part)]
-    first, checks, found = {}, None, {key: {} for key in flags}
+    first, checks, found = [], None, {key: {} for key in flags}
     distinct = None if max_distinct is None else {j: np.empty(0) for j in range(sum(inputs._widths[1]))}
     with tqdm(total=len(episodes), desc="scan", unit="episode", disable=not progress) as bar:
         for result, (eps, *_) in zip(engine.imap(factory, _scan_job, items, desc="scan"), items):
-            first.update(result.first_states)
+            first.append(result.first_states)
             for key in flags:
                 found[key].update(result.flags[key])
             checks = result.checks if checks is None else tuple(a.merge(b) for a, b in zip(checks, result.checks))
@@ -241,6 +245,7 @@ def scan(engine, factory, inputs: EpisodeInputs, episodes, *, flags=(), max_dist
             bar.update(len(eps))
     dtype = inputs.dtype_lines()
     lines = dtype[0] + (checks[0].lines() if checks else []) + dtype[1] + (checks[1].lines() if checks else [])
+    first = np.concatenate(first) if first else np.empty((0, sum(inputs._widths[0])))
     return Scan(first, lines, found, None if distinct is None else sorted(distinct))
 
 

@@ -23,9 +23,10 @@ class EpisodeReader:
     """Episodes of the LeRobotDataset at `root` (`meta`: its LeRobotDatasetMetadata, loaded when None).
     Keeps at most `max_open` parquet files open (least recently used closed first): an open file holds its
     footer, one entry per row group (about 35 MB for a 100 MB file of 5,000 low-dim episodes), so this bounds
-    the reader's memory whatever the dataset's size."""
+    the reader's memory whatever the dataset's size. Two: a pair's two episodes (curate reads the pairs grouped by
+    their two files, and everything else in episode order)."""
 
-    def __init__(self, root: Path, meta=None, *, max_open: int = 4):
+    def __init__(self, root: Path, meta=None, *, max_open: int = 2):
         from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
 
         self.root = Path(root)

@@ -3,8 +3,8 @@
 `write_lerobot_dataset` produces what lerobot's own `LeRobotDataset.create` / `add_frame` / `save_episode` /
 `finalize` loop produces for the same frames (`write_with_add_frame`, kept here as the reference and for
 video features): the same data parquet (one row group per episode, same schema, same file split rule),
-the same meta/episodes parquet (row groups of 10), and meta/info.json, meta/tasks.parquet, meta/stats.json
-through lerobot's `LeRobotDatasetMetadata.create`, `save_episode_tasks`, `write_info`, `write_stats`.
+the same meta/episodes parquet (row groups of `metadata_buffer_size` episodes, 10 as in lerobot), and
+meta/info.json, meta/tasks.parquet, meta/stats.json through lerobot's `LeRobotDatasetMetadata.create`, `save_episode_tasks`, `write_info`, `write_stats`.
 Per-episode stats are lerobot's `compute_episode_stats` (numeric features through `fast_stats`, its
 bit-identical vectorised form) and are folded as its `aggregate_stats` folds them, in the same order as
 lerobot (`fast_stats.StatsFold`, the same arithmetic on all features at once), so stats.json matches to the bit.
@@ -68,6 +68,7 @@ def write_lerobot_dataset(
     before_publish: Callable[[Path], None] | None = None,
     videos: Callable[[Path], Sequence] | None = None,
     progress: bool = True,
+    metadata_buffer_size: int = 10,
 ) -> Path:
     """Write `episodes` as a LeRobotDataset v3.0 at `root` and return `root`.
 
@@ -81,6 +82,9 @@ def write_lerobot_dataset(
     columns) and `.stats` ({key: per-episode stats}); the episodes then hold no arrays for those keys
     (`datasets.video_cut.write_kept_videos` is such a function). Without it, `use_videos=True` or a video
     feature falls back to lerobot's own per-frame loop, which encodes the frames it is given.
+    metadata_buffer_size: lerobot's knob of the same name (`LeRobotDataset.create`): episodes per meta/episodes
+    row group. An open Parquet writer holds about 1 KB per column chunk until its file closes (88 KB per row group
+    of lerobot's 89 low-dim columns: 280 MB for a 100 MB file of 32,000 episodes in groups of 10).
     """
     root = Path(root)
     features = _checked_features(features)
@@ -88,11 +92,13 @@ def write_lerobot_dataset(
         has_video = any(ft["dtype"] == "video" for ft in features.values())
         if videos is None and (use_videos or has_video):
             write_with_add_frame(
-                staging, repo_id, fps, features, episodes, robot_type=robot_type, use_videos=True
+                staging, repo_id, fps, features, episodes, robot_type=robot_type, use_videos=True,
+                metadata_buffer_size=metadata_buffer_size,
             )
         else:
             _write_episodes(staging, repo_id, fps, features, episodes, robot_type=robot_type,
-                            videos=videos if has_video else None, progress=progress)
+                            videos=videos if has_video else None, progress=progress,
+                            metadata_buffer_size=metadata_buffer_size)
         if before_publish is not None:
             before_publish(staging)
     return root
@@ -107,6 +113,7 @@ def write_with_add_frame(
     *,
     robot_type: str | None = None,
     use_videos: bool = False,
+    metadata_buffer_size: int = 10,
 ) -> Path:
     """lerobot's plain loop: `LeRobotDataset.create`, `add_frame` per frame, `save_episode`, `finalize`.
 
@@ -116,7 +123,8 @@ def write_with_add_frame(
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     dataset = LeRobotDataset.create(
-        repo_id, fps=fps, features=features, root=root, robot_type=robot_type, use_videos=use_videos
+        repo_id, fps=fps, features=features, root=root, robot_type=robot_type, use_videos=use_videos,
+        metadata_buffer_size=metadata_buffer_size,
     )
     try:
         for episode in tqdm(episodes, desc="add_frame", unit="episode", total=_length(episodes)):
@@ -249,7 +257,7 @@ def image_episode_stats(images: np.ndarray, feature: dict) -> dict[str, np.ndarr
 
 def _write_episodes(
     root: Path, repo_id: str, fps: int, features: dict, episodes: Iterable[EpisodeArrays], *, robot_type,
-    videos: Callable[[Path], Sequence] | None = None, progress: bool = True,
+    videos: Callable[[Path], Sequence] | None = None, progress: bool = True, metadata_buffer_size: int = 10,
 ) -> None:
     meta = LeRobotDatasetMetadata.create(
         repo_id, fps=fps, features=features, robot_type=robot_type, root=root, use_videos=videos is not None
@@ -260,7 +268,7 @@ def _write_episodes(
     array_features = {k: ft for k, ft in features.items() if k not in video_keys}
     all_features = meta.features  # user features + DEFAULT_FEATURES, lerobot's order
     hf_schema = get_hf_features_from_features(all_features).arrow_schema
-    data, episode_meta = _DataFiles(root, meta), _EpisodeMetaFiles(root, meta)
+    data, episode_meta = _DataFiles(root, meta), _EpisodeMetaFiles(root, meta, metadata_buffer_size)
     dataset_stats = StatsFold()  # lerobot's aggregate_stats fold, bit-identical (fast_stats)
     try:
         for episode_index, episode in enumerate(
@@ -340,7 +348,8 @@ def episode_meta_table(rows: list[dict]) -> pa.Table:
 
 class _EpisodeMetaFiles:
     """meta/episodes/*.parquet as LeRobotDatasetMetadata writes them: rows buffered and flushed as row
-    groups of `metadata_buffer_size` (10), a new file when lerobot's size test says so."""
+    groups of `buffer_size` (lerobot's metadata_buffer_size, 10 by default), a new file when lerobot's size test
+    says so."""
 
     def __init__(self, root: Path, meta: LeRobotDatasetMetadata, buffer_size: int = 10):
         self._root, self._meta, self._buffer_size = root, meta, buffer_size
