@@ -108,6 +108,44 @@ def test_output_does_not_depend_on_batch_size_or_a_cap_above_the_successes(synth
         assert third.summary["calibration"] != first.summary["calibration"]
 
 
+def test_the_write_holds_no_per_pair_bookkeeping_but_the_table_and_the_plan(synthetic, tmp_path, monkeypatch):
+    """Records, fork summaries and the rule's pairs are let go before the write: what it holds per episode is the
+    truncation table and the curated episodes' arrays (streaming module doc)."""
+    import gc
+
+    import lerobot_fork.datasets.lerobot_writer as writer
+    from lerobot_fork.core.forks import ForkSummary
+    from lerobot_fork.core.rules import FailureFork
+
+    root, labels = synthetic
+    real, seen = writer.write_lerobot_dataset, {}
+
+    def write(*args, **kwargs):
+        gc.collect()
+        objects = gc.get_objects()
+        seen["summaries"] = sum(isinstance(o, ForkSummary) for o in objects)
+        seen["rule pairs"] = sum(isinstance(o, FailureFork) for o in objects)
+        # the record dicts themselves are not tracked by gc (only atomic values and arrays): their list is
+        seen["records"] = sum(isinstance(o, list) and bool(o) and isinstance(o[0], dict) and "init_state" in o[0]
+                              for o in objects)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(writer, "write_lerobot_dataset", write)
+    res = curate("local/syn", root, "local/out", tmp_path / "out", CurateConfig(labels=str(labels)), progress=False)
+    assert res.summary["pairs"] == 9 and res.summary["episodes_out"] > 0
+    assert seen == {"summaries": 0, "rule pairs": 0, "records": 0}
+
+
+def test_the_curated_episodes_repeat_each_source_episode_its_multiplicity():
+    from lerobot_fork.curation.curate import CuratedEpisodes
+
+    table = pd.DataFrame({"episode_index": [0, 1, 2, 3], "keep_len": [5, 0, 7, 9], "multiplicity": [1, 0, 2, 1]})
+    plan = CuratedEpisodes.of(table)
+    assert list(plan) == [(0, 5, 0), (2, 7, 0), (2, 7, 1), (3, 9, 0)] and len(plan) == 4
+    assert plan.kept() == [(0, 5), (2, 7), (2, 7), (3, 9)]
+    assert all(type(v) is int for v in next(iter(plan)))
+
+
 def test_the_scan_keeps_first_frames_not_whole_episodes(synthetic):
     """A first frame kept as a view of its episode would keep every episode's frames alive."""
     from lerobot_fork.curation.engines import LocalEngine

@@ -209,8 +209,16 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
         if table["multiplicity"].sum() == 0:
             raise ForkError(f"rule {config.rule!r} keeps no episode", file=root)
 
-        plan = [(int(r.episode_index), int(r.keep_len), c) for r in table.itertuples()
-                for c in range(int(r.multiplicity))]
+        plan = CuratedEpisodes.of(table)
+        curations = None
+        if robomimic_rules:
+            curations = {r: _rule_curation(r, rule_pairs, records, lengths, ep_pairs.pairs, held_out, config.seed,
+                                           miner) for r in robomimic_rules}
+        # what the write and the files after it need is the table, the plan and the summary (and the records for
+        # a sidecar's episodes): the rest of the per-episode bookkeeping goes before the write
+        if sidecar is None:
+            records = None
+        del scan, labels, ep_pairs, usable, forks, rule_pairs, curation, train, held_out
 
         def frames():
             for ep, keep, _ in plan:
@@ -220,8 +228,7 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
             from lerobot_fork.datasets.video_cut import write_kept_videos
 
             run = None if runner.name == "local" else stream.video_runner(runner, factory)  # a file per job
-            return write_kept_videos(dataset, [(ep, keep) for ep, keep, _ in plan], staging, progress=progress,
-                                     run=run)
+            return write_kept_videos(dataset, plan.kept(), staging, progress=progress, run=run)
 
         def publish(staging: Path):
             from lerobot_fork.curation.roles import write_roles_file
@@ -237,8 +244,8 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
                 write_sidecar(staging, {**sidecar, "episodes": out_records, "curation": curation_record})
             _write_json(staging / CURATION_PATH, {"format": CURATION_FORMAT, **curation_record,
                                                   "miner": miner.to_dict(), "curate_config": _config_record(config),
-                                                  "calibration": summary["calibration"], "labels": labels.as_report(),
-                                                  "pairing": ep_pairs.as_report(), "roles": roles.as_report(),
+                                                  "calibration": summary["calibration"], "labels": summary["labels"],
+                                                  "pairing": summary["pairing_detail"], "roles": roles.as_report(),
                                                   "warnings": warnings, "episodes": [
                                                       {"episode_index": k, "source_episode_index": ep,
                                                        "keep_len": keep, "copy": c}
@@ -249,14 +256,12 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
             if robomimic_rules:
                 from lerobot_fork.curation.robomimic_export import write_robomimic_copy
 
-                curations = {r: _rule_curation(r, rule_pairs, records, lengths, ep_pairs.pairs, held_out, config.seed,
-                                               miner) for r in robomimic_rules}
                 write_robomimic_copy(Path(sidecar["source"]["file"]), staging / "robomimic" / "curated.hdf5", records,
                                      lengths, curations)
             if report:
                 from lerobot_fork.curation.report import write_report
 
-                write_report(staging / "report", table, report_forks, summary, records)
+                write_report(staging / "report", table, report_forks, summary)
             else:
                 write_table(table, staging / "report", "truncation")
 
@@ -270,7 +275,7 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
 
             with staged_directory(output_root, overwrite=overwrite) as staging:
                 stream.write_parallel(runner, factory, dataset, staging, output_repo_id, features,
-                                      [(ep, keep) for ep, keep, _ in plan], robot_type=dataset.meta.robot_type,
+                                      plan.kept(), robot_type=dataset.meta.robot_type,
                                       progress=progress, videos=videos if video_keys else None)
                 publish(staging)
 
@@ -283,6 +288,33 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
 
 CURATION_FORMAT = "lerobot_fork.curation/1"
 CURATION_PATH = "meta/lerobot_fork_curation.json"
+
+
+class CuratedEpisodes:
+    """The curated episodes in order, as arrays (24 B an episode; a tuple each costs 130): source episode, kept
+    length and copy number of each. Iterating gives (episode, keep, copy) tuples of ints."""
+
+    def __init__(self, episode: np.ndarray, keep: np.ndarray, copy: np.ndarray):
+        self.episode, self.keep, self.copy = episode, keep, copy
+
+    @classmethod
+    def of(cls, table) -> CuratedEpisodes:
+        """Each source episode of the truncation table `multiplicity` times, in the table's order."""
+        mult = table["multiplicity"].to_numpy(np.int64)
+        episode = np.repeat(table["episode_index"].to_numpy(np.int64), mult)
+        first = np.repeat(np.cumsum(mult) - mult, mult)  # [N] position of each source episode's first copy
+        return cls(episode, np.repeat(table["keep_len"].to_numpy(np.int64), mult), np.arange(len(episode)) - first)
+
+    def __len__(self) -> int:
+        return len(self.episode)
+
+    def __iter__(self):
+        for k in range(len(self.episode)):
+            yield int(self.episode[k]), int(self.keep[k]), int(self.copy[k])
+
+    def kept(self) -> list[tuple[int, int]]:
+        """[(source episode, kept length)] of every curated episode."""
+        return list(zip(self.episode.tolist(), self.keep.tolist()))
 
 
 class _Sized:

@@ -17,7 +17,7 @@ import pandas as pd
 from lerobot_fork.curation.truncation import truth_column, write_table
 
 
-def write_report(folder: Path, table, forks: dict, summary: dict, records) -> Path:
+def write_report(folder: Path, table, forks: dict, summary: dict) -> Path:
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     write_table(table, folder, "truncation")
