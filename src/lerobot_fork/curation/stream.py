@@ -170,15 +170,17 @@ class EpisodeInputs:
         from lerobot_fork.curation.roles import merge_distinct
         from lerobot_fork.datasets.plausibility import Warnings
 
-        first, checks, found = [], (Warnings(), Warnings()), {key: {} for key in flags}
+        episodes = list(episodes)
+        first = np.empty((len(episodes), sum(self._widths[0])))  # [n, D]: rows copied, keeping no episode alive
+        checks, found = (Warnings(), Warnings()), {key: {} for key in flags}
         distinct = None if max_distinct is None else {j: np.empty(0) for j in range(sum(self._widths[1]))}
-        for ep in episodes:
+        for k, ep in enumerate(episodes):
             rows = self.reader.table(ep)  # every column decoded: a damaged file is named here
             state = self.reader.columns(ep, self.roles.state_keys, rows=rows)
             act = self.reader.columns(ep, self.roles.action_keys, rows=rows)
             self._check(ep, state, self.roles.state_keys, self._widths[0], checks[0])
             self._check(ep, act, self.roles.action_keys, self._widths[1], checks[1])
-            first.append(state[0])  # stacked below: a copy, keeping no episode alive
+            first[k] = state[0]
             for key in flags:
                 values = self.reader.columns(ep, [key], rows=rows).reshape(-1)  # [T]
                 if not np.all(np.isfinite(values)):
@@ -186,7 +188,7 @@ class EpisodeInputs:
                 found[key][ep] = float(np.any(values != 0)) if key == SUCCESS_FEATURE else float(values[-1])
             if distinct is not None:
                 distinct = merge_distinct(distinct, {j: act[:, j] for j in distinct}, max_distinct)
-        return ScanPart(np.stack(first) if first else np.empty((0, sum(self._widths[0]))), checks, found, distinct)
+        return ScanPart(first, checks, found, distinct)
 
     def dtype_lines(self) -> tuple[list, list]:
         """Warnings for mined features stored in a narrow dtype: (state lines, action lines)."""

@@ -4,7 +4,8 @@
 `finalize` loop produces for the same frames (`write_with_add_frame`, kept here as the reference and for
 video features): the same data parquet (one row group per episode, same schema, same file split rule),
 the same meta/episodes parquet (row groups of `metadata_buffer_size` episodes, 10 as in lerobot), and
-meta/info.json, meta/tasks.parquet, meta/stats.json through lerobot's `LeRobotDatasetMetadata.create`, `save_episode_tasks`, `write_info`, `write_stats`.
+meta/info.json, meta/tasks.parquet, meta/stats.json through lerobot's `LeRobotDatasetMetadata.create`,
+`save_episode_tasks`, `write_info`, `write_stats`.
 Per-episode stats are lerobot's `compute_episode_stats` (numeric features through `fast_stats`, its
 bit-identical vectorised form) and are folded as its `aggregate_stats` folds them, in the same order as
 lerobot (`fast_stats.StatsFold`, the same arithmetic on all features at once), so stats.json matches to the bit.
@@ -83,8 +84,8 @@ def write_lerobot_dataset(
     (`datasets.video_cut.write_kept_videos` is such a function). Without it, `use_videos=True` or a video
     feature falls back to lerobot's own per-frame loop, which encodes the frames it is given.
     metadata_buffer_size: lerobot's knob of the same name (`LeRobotDataset.create`): episodes per meta/episodes
-    row group. An open Parquet writer holds about 1 KB per column chunk until its file closes (88 KB per row group
-    of lerobot's 89 low-dim columns: 280 MB for a 100 MB file of 32,000 episodes in groups of 10).
+    row group. An open Parquet writer holds about 1 KB per column chunk until its file closes (88 KB per
+    row group of lerobot's 89 low-dim columns: 280 MB for a 100 MB file of 32,000 episodes in groups of 10).
     """
     root = Path(root)
     features = _checked_features(features)
