@@ -258,7 +258,7 @@ def image_episode_stats(images: np.ndarray, feature: dict) -> dict[str, np.ndarr
 
 def _write_episodes(
     root: Path, repo_id: str, fps: int, features: dict, episodes: Iterable[EpisodeArrays], *, robot_type,
-    videos: Callable[[Path], Sequence] | None = None, progress: bool = True, metadata_buffer_size: int = 10,
+    videos: Callable[[Path], Sequence] | None = None, progress: bool = True, metadata_buffer_size: int,
 ) -> None:
     meta = LeRobotDatasetMetadata.create(
         repo_id, fps=fps, features=features, robot_type=robot_type, root=root, use_videos=videos is not None
@@ -349,10 +349,10 @@ def episode_meta_table(rows: list[dict]) -> pa.Table:
 
 class _EpisodeMetaFiles:
     """meta/episodes/*.parquet as LeRobotDatasetMetadata writes them: rows buffered and flushed as row
-    groups of `buffer_size` (lerobot's metadata_buffer_size, 10 by default), a new file when lerobot's size test
+    groups of `buffer_size` (lerobot's metadata_buffer_size), a new file when lerobot's size test
     says so."""
 
-    def __init__(self, root: Path, meta: LeRobotDatasetMetadata, buffer_size: int = 10):
+    def __init__(self, root: Path, meta: LeRobotDatasetMetadata, buffer_size: int):
         self._root, self._meta, self._buffer_size = root, meta, buffer_size
         self._buffer: list[dict] = []
         self._writer: pq.ParquetWriter | None = None
