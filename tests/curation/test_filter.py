@@ -218,17 +218,26 @@ def test_table_mismatching_the_dataset_is_an_error(roots):
 
 
 def test_load_truncation_table_parquet_and_json_as_curate_writes_them(tmp_path):
-    from lerobot_fork.curation.truncation import to_frame, write_table
+    from lerobot_fork.core.forks import ForkSummary
+    from lerobot_fork.core.rules import Curation
+    from lerobot_fork.curation.records import EpisodeRecords
+    from lerobot_fork.curation.truncation import truncation_table, write_table
 
-    frame = to_frame(_table().to_dict("records"))
+    records = EpisodeRecords(range(4), [True, False, True, False], [0, 0, 1, 1], [True] * 4, np.zeros((4, 1)), (1,))
+    pairs = [(0, 0, 1, None), (1, 2, 3, None)]
+    forks = {0: ForkSummary(0, LENGTHS[0], LENGTHS[1], 7, 12, 12, False, 2.5, 0.5)}  # pair 1 skipped
+    curation = Curation("cop_prefix", (0, 1), np.array([40, 12]), np.array([1, 2]))
+    frame = truncation_table(records, np.array(LENGTHS), pairs, forks, curation, set(), {1: "too short"},
+                             rule="cop_prefix", config_hash="c0ffee")
     parquet, js = write_table(frame, tmp_path)
     for path in (parquet, js):
         table = load_truncation_table(path)
         assert table["episode_index"].tolist() == [0, 1, 2, 3]
-        assert table["keep_len"].dtype == np.int64 and table["multiplicity"].tolist() == [1, 2, 0, 1]
-        assert table["tau_f"].isna().tolist() == [True, False, True, False]
+        assert table["keep_len"].dtype == np.int64 and table["multiplicity"].tolist() == [1, 2, 1, 0]
+        assert table["tau_f"].isna().tolist() == [False, False, True, True]
         assert str(table["tau_f"].dtype) == "Int64" and str(table["fallback"].dtype) == "boolean"
-        assert table["fallback"].isna().tolist() == [True, False, True, False]
+        assert table["fallback"].isna().tolist() == [False, False, True, True]
+        assert table["split"].tolist() == ["train", "train", "skipped", "skipped"]
     with pytest.raises(ForkError, match="must be a .parquet or .json"):
         load_truncation_table(tmp_path / "table.csv")
     with pytest.raises(ForkError, match="no such truncation table"):

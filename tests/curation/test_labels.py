@@ -1,5 +1,6 @@
 import json
 
+import numpy as np
 import pandas as pd
 import pytest
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
@@ -28,14 +29,15 @@ def _ds(root):
 def test_frame_level_labels(plain, kind):
     root, truth = plain[kind]
     labels = episode_labels(_ds(root))
-    assert labels.success == truth["success"]
+    assert _as_dict(labels.success) == truth["success"]
     assert labels.source.startswith(kind) and labels.pair_ids is None
 
 
 def test_reward_threshold(plain):
     root, truth = plain["next.reward"]
-    assert episode_labels(_ds(root), success_from="reward>=1.5").success == {e: False for e in truth["success"]}
-    assert episode_labels(_ds(root), success_from="reward>=1").success == truth["success"]
+    assert _as_dict(episode_labels(_ds(root), success_from="reward>=1.5").success) == \
+        {e: False for e in truth["success"]}
+    assert _as_dict(episode_labels(_ds(root), success_from="reward>=1").success) == truth["success"]
 
 
 @pytest.mark.parametrize("suffix", [".csv", ".json", ".parquet"])
@@ -51,7 +53,7 @@ def test_labels_file_with_pair_ids(plain, tmp_path, suffix):
     else:
         frame.to_parquet(path)
     labels = episode_labels(_ds(root), labels_file=path)
-    assert labels.success == truth["success"] and labels.pair_ids == truth["pair_id"]
+    assert _as_dict(labels.success) == truth["success"] and _as_dict(labels.pair_ids) == truth["pair_id"]
     assert labels.source == f"labels file labels{suffix}"
 
 
@@ -67,11 +69,11 @@ def test_contradiction_is_an_error_unless_explicit(plain, tmp_path):
     path = tmp_path / "labels.csv"
     pd.DataFrame({"episode_index": list(flipped), "success": list(flipped.values())}).to_csv(path, index=False)
     labels = episode_labels(_ds(root), labels_file=path)  # explicit: the file wins, the disagreement is reported
-    assert labels.success == flipped and labels.overridden == {"next.success": [2]}
+    assert _as_dict(labels.success) == flipped and labels.overridden == {"next.success": [2]}
     sidecar = {"episodes": [{"episode_index": e, "success": flipped[e], "pair_id": None} for e in flipped]}
     with pytest.raises(ForkError, match=r"next.success and sidecar differ on episodes \[2\]"):
         episode_labels(_ds(root), sidecar=sidecar)
-    assert episode_labels(_ds(root), sidecar=sidecar, success_from="sidecar").success == flipped
+    assert _as_dict(episode_labels(_ds(root), sidecar=sidecar, success_from="sidecar").success) == flipped
 
 
 def test_episode_level_column(plain, tmp_path):
@@ -85,7 +87,7 @@ def test_episode_level_column(plain, tmp_path):
     frame["success"] = [truth["success"][e] for e in frame["episode_index"]]
     frame.to_parquet(path)
     labels = episode_labels(_ds(copy))
-    assert labels.source == "episodes:success" and labels.success == truth["success"]
+    assert labels.source == "episodes:success" and _as_dict(labels.success) == truth["success"]
 
 
 @pytest.mark.parametrize("rows, match", [
@@ -123,4 +125,10 @@ def test_labels_from_the_scan_equal_labels_read_from_the_frames(plain, kind):
     for success_from in (None, kind, *(["reward>=1.5", "reward>=1"] if kind == "next.reward" else [])):
         direct = episode_labels(source, success_from=success_from)
         scanned = episode_labels(source, success_from=success_from, flags=scan.flags)
-        assert scanned == direct, success_from
+        assert scanned.as_report() == direct.as_report() and scanned.pair_ids is direct.pair_ids is None
+        np.testing.assert_array_equal(scanned.success, direct.success)
+
+
+def _as_dict(column) -> dict:
+    """{episode: value} of a labels column."""
+    return dict(enumerate(column.tolist()))

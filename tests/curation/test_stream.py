@@ -51,8 +51,7 @@ def test_batches_give_the_forks_of_one_call(preset):
 
 
 def test_calibration_set_is_capped_and_spread():
-    success = {e: e % 2 == 0 for e in range(40)}
-    labels = Labels(success, "test")
+    labels = Labels(np.arange(40) % 2 == 0, "test")
     lengths = np.full(40, 50)
     lengths[0] = get_preset("auto").min_length - 1  # too short to mine
     miner = get_preset("auto")
@@ -116,6 +115,7 @@ def test_the_write_holds_no_per_pair_bookkeeping_but_the_table_and_the_plan(synt
     import lerobot_fork.datasets.lerobot_writer as writer
     from lerobot_fork.core.forks import ForkSummary
     from lerobot_fork.core.rules import FailureFork
+    from lerobot_fork.curation.records import EpisodeRecords
 
     root, labels = synthetic
     real, seen = writer.write_lerobot_dataset, {}
@@ -125,9 +125,7 @@ def test_the_write_holds_no_per_pair_bookkeeping_but_the_table_and_the_plan(synt
         objects = gc.get_objects()
         seen["summaries"] = sum(isinstance(o, ForkSummary) for o in objects)
         seen["rule pairs"] = sum(isinstance(o, FailureFork) for o in objects)
-        # the record dicts themselves are not tracked by gc (only atomic values and arrays): their list is
-        seen["records"] = sum(isinstance(o, list) and bool(o) and isinstance(o[0], dict) and "init_state" in o[0]
-                              for o in objects)
+        seen["records"] = sum(isinstance(o, EpisodeRecords) for o in objects)
         return real(*args, **kwargs)
 
     monkeypatch.setattr(writer, "write_lerobot_dataset", write)

@@ -28,11 +28,11 @@ from lerobot_fork.core import FailureFork, MinerConfig, apply_rule, get_preset
 from lerobot_fork.core.config import DEFAULT_PRESET
 from lerobot_fork.curation import stream
 from lerobot_fork.curation.pairs import pair_episodes
+from lerobot_fork.curation.records import EpisodeRecords
 from lerobot_fork.curation.truncation import (
     TABLE_NAME,
     keep_plan,
-    to_frame,
-    truncation_rows,
+    truncation_table,
     truth_column,
     write_table,
 )
@@ -142,7 +142,7 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
             else:
                 warnings.append(f"file {sidecar['source']['file']}: not checked against the sha256 the sidecar "
                                 "recorded (--no-source-check); the robomimic export may differ from the LeRobot dataset")
-        episodes = list(range(dataset.meta.total_episodes))
+        episodes = range(dataset.meta.total_episodes)
         lengths = episodes_column(dataset.meta.episodes, "length", np.int64)
         quats, quat_source = _adapter_quaternions(dataset, sidecar, config)
         roles = column_roles(dataset, state_keys=config.state_keys, action_keys=config.action_keys,
@@ -162,7 +162,7 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
         roles = roles.with_discrete(scan.discrete or ())
         labels = labels or episode_labels(dataset, **label_args, flags=scan.flags)
         calibrate_on = stream.calibration_episodes(labels, lengths, miner)
-        records = episode_records(labels, scan.first_states, sidecar)
+        records = EpisodeRecords.of_labels(labels, scan.first_states, sidecar)
         if sidecar is not None:
             _check_ground_truth(records, lengths, root / SIDECAR_PATH)
         warnings += scan.warnings
@@ -197,10 +197,10 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
         held_out = {pid for pid, *_ in ep_pairs.pairs} - train
         rule_pairs = [FailureFork(pid, s, f, int(lengths[s]), int(lengths[f]), forks[pid].keep_len)
                       for pid, s, f, _ in usable if pid in train]
-        curation = apply_rule(config.rule, rule_pairs, seed=config.seed, min_prefix=miner.min_prefix).as_dict() \
-            if rule_pairs else {}
-        table = to_frame(truncation_rows(records, lengths, ep_pairs.pairs, {p: forks[p] for p in train}, curation,
-                                         held_out, skipped, rule=config.rule, config_hash=miner.hash()))
+        curation = apply_rule(config.rule, rule_pairs, seed=config.seed, min_prefix=miner.min_prefix) \
+            if rule_pairs else None
+        table = truncation_table(records, lengths, ep_pairs.pairs, {p: forks[p] for p in train}, curation, held_out,
+                                 skipped, rule=config.rule, config_hash=miner.hash())
         summary = _summary(table, ep_pairs, skipped, miner, config, repo_id, root)
         summary.update(labels=labels.as_report(), pairing_detail=ep_pairs.as_report(), roles=roles.as_report(),
                        warnings=warnings, calibration=None if calibration is None else calibration.as_report(),
@@ -330,39 +330,18 @@ class _Sized:
         return iter(self._make())
 
 
-def episode_records(labels, first_states: np.ndarray, sidecar: dict | None) -> list[dict]:
-    """One record per episode (episode_index, success, role, pair_id, init_state, and the sidecar's fields with the
-    generator's ground truth where there is one). Pair ids: the labels file's, else the sidecar's. Initial state: the sidecar's
-    (the simulator state) where there is one, else the first frame of the mined state columns (`first_states`,
-    [E, D], row e episode e)."""
-    side = {r["episode_index"]: r for r in sidecar["episodes"]} if sidecar is not None else {}
-    pair_ids = labels.pair_ids
-    if pair_ids is None and side and all(r["pair_id"] is not None for r in side.values()):
-        pair_ids = {e: int(r["pair_id"]) for e, r in side.items()}
-    records = []
-    for e in sorted(labels.success):
-        rec = side.get(e, {})
-        success = bool(labels.success[e])
-        records.append({**rec, "episode_index": e, "success": success, "role": "success" if success else "failure",
-                        "pair_id": None if pair_ids is None else pair_ids[e],
-                        # an array, not a list of floats (a list costs 0.8 KB an episode: 160 MB at 200,000)
-                        "init_state": np.asarray(rec["init_state"], np.float64) if rec else first_states[e],
-                        "true_fork": rec.get("true_fork"), "command_fork": rec.get("command_fork"),
-                        "failure_mode": rec.get("failure_mode")})
-    return records
-
-
-def _check_ground_truth(records: list[dict], lengths, where: Path) -> None:
+def _check_ground_truth(records: EpisodeRecords, lengths, where: Path) -> None:
     """The sidecar's ground truth must lie in its episode: a fork -1 (none) or a frame, a pair id >= 0."""
-    for rec in records:
-        ep = rec["episode_index"]
-        for key in ("true_fork", "command_fork"):
-            value = rec.get(key)
+    for key in ("true_fork", "command_fork"):
+        for ep, value in zip(records.episode.tolist(), records.truth(key)):
             if value is not None and not (value == -1 or 0 <= value < int(lengths[ep])):
                 raise ForkError(f"{value} is outside the episode (frames 0..{int(lengths[ep]) - 1}; -1 for no fork)",
                                 file=where, episode=ep, key=key)
-        if rec.get("pair_id") is not None and rec["pair_id"] < 0:
-            raise ForkError(f"pair id must be >= 0, found {rec['pair_id']}", file=where, episode=ep, key="pair_id")
+    bad = np.flatnonzero(records.has_pair_id & (records.pair_id < 0))
+    if len(bad):
+        ep = int(records.episode[bad[0]])
+        raise ForkError(f"pair id must be >= 0, found {int(records.pair_id[bad[0]])}", file=where, episode=ep,
+                        key="pair_id")
 
 
 def _labelled(rec: dict) -> dict:
@@ -415,9 +394,9 @@ def _write_json(path: Path, obj) -> None:
 
 def _rule_curation(rule, rule_pairs, records, lengths, pairs, held_out, seed, miner) -> dict:
     """{episode: (keep, multiplicity)} of `rule` over every source episode (as the truncation table has it)."""
-    cur = apply_rule(rule, rule_pairs, seed=seed, min_prefix=miner.min_prefix).as_dict() if rule_pairs else {}
-    plan = keep_plan(records, lengths, pairs, {p.pair_id for p in rule_pairs}, cur, held_out, rule)
-    return {ep: (keep, mult) for ep, (_, keep, mult) in plan.items()}
+    cur = apply_rule(rule, rule_pairs, seed=seed, min_prefix=miner.min_prefix) if rule_pairs else None
+    _, keep, mult = keep_plan(records, lengths, pairs, {p.pair_id for p in rule_pairs}, cur, held_out, rule)
+    return {ep: (k, m) for ep, k, m in zip(records.episode.tolist(), keep.tolist(), mult.tolist())}
 
 
 def _unusable(len_s: int, len_f: int, miner: MinerConfig) -> str | None:

@@ -35,17 +35,18 @@ HOW = ("pass --labels FILE (columns episode_index, success[, pair_id]; CSV, JSON
        "to meta/episodes, or convert with `lerobot-fork convert` (its sidecar holds the labels)")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # array fields: compare them with numpy
 class Labels:
-    success: dict  # {episode_index: bool} for every episode
+    success: np.ndarray  # [E] bool, episode e at e (columns: a dict costs 60 B an episode more)
     source: str  # the source used, e.g. "next.success", "labels file x.csv"
-    pair_ids: dict | None = None  # {episode_index: pair id} where the source stores them
+    pair_ids: np.ndarray | None = None  # [E] int64 stored pair ids, where the source stores them
     checked: tuple = ()  # other sources that exist and were compared
     overridden: dict = field(default_factory=dict)  # {source: [episodes]} that disagreed with an explicit choice
 
     def as_report(self) -> dict:
-        return {"source": self.source, "checked": list(self.checked), "successes": sum(self.success.values()),
-                "failures": len(self.success) - sum(self.success.values()),
+        successes = int(np.count_nonzero(self.success))
+        return {"source": self.source, "checked": list(self.checked), "successes": successes,
+                "failures": len(self.success) - successes,
                 "overridden": {k: [int(e) for e in v] for k, v in self.overridden.items()}}
 
 
@@ -53,8 +54,8 @@ def episode_labels(dataset, *, labels_file=None, success_from: str | None = None
                    flags: dict | None = None) -> Labels:
     """Labels for every episode of `dataset` (a LeRobotDataset) from the first source that exists (module doc).
     success_from: None (auto) | "labels" | "next.success" | "next.reward" | "reward>=X" | "episodes" |
-    "episodes:COL" | "sidecar". flags: {feature: {episode: float}} the frame-level features of `flag_features`
-    already summarized by a pass over the frames (curation.stream.scan); None: read here."""
+    "episodes:COL" | "sidecar". flags: {feature: [E] float} the frame-level features of `flag_features`
+    already summarized by a pass over the frames (curation.stream.scan; episode e at e); None: read here."""
     n = dataset.meta.total_episodes
     where = Path(dataset.root) / "meta" / "info.json"
     found: dict[str, tuple[dict, dict | None]] = {}  # name -> (success, pair ids)
@@ -98,7 +99,18 @@ def episode_labels(dataset, *, labels_file=None, success_from: str | None = None
                             "--success-from SOURCE to choose", file=where, episode=differ[0])
         if differ:
             overridden[other] = differ
-    return Labels(success, name, pair_ids, tuple(k for k in found if k != name), overridden)
+    return Labels(_column(success, n, bool, where, "success"), name,
+                  None if pair_ids is None else _column(pair_ids, n, np.int64, where, "pair_id"),
+                  tuple(k for k in found if k != name), overridden)
+
+
+def _column(values: dict, n: int, dtype, where, key) -> np.ndarray:
+    """[n] the values of episodes 0..n-1 of {episode: value}; a missing episode is an error naming it."""
+    missing = sorted(set(range(n)) - set(values))
+    if missing:
+        raise ForkError(f"no {key} for episodes {missing[:10]} (the dataset has episodes 0..{n - 1})", file=where,
+                        episode=missing[0], key=key)
+    return np.fromiter((values[e] for e in range(n)), dtype, n)
 
 
 def read_labels_file(path, n_episodes: int) -> tuple[dict, dict | None]:
@@ -201,13 +213,14 @@ def flag_features(dataset) -> list[str]:
     return [key for key in (SUCCESS_FEATURE, REWARD_FEATURE) if key in dataset.meta.features]
 
 
-def _from_frames(dataset, key: str, threshold, summary: dict | None = None) -> dict:
-    """Per episode: any frame true (next.success) or the last reward's test (next.reward). summary: {episode:
-    float} already taken from the frames (1.0 where any next.success frame is true; the last next.reward)."""
+def _from_frames(dataset, key: str, threshold, summary: np.ndarray | None = None) -> dict:
+    """Per episode: any frame true (next.success) or the last reward's test (next.reward). summary: [E] float,
+    episode e at e, already taken from the frames (1.0 where any next.success frame is true; the
+    last next.reward)."""
     if summary is not None:
-        if key == SUCCESS_FEATURE:
-            return {e: bool(v != 0) for e, v in sorted(summary.items())}
-        return {e: bool(v >= threshold) if threshold is not None else bool(v > 0) for e, v in sorted(summary.items())}
+        summary = np.asarray(summary, np.float64)
+        hit = summary != 0 if key == SUCCESS_FEATURE else summary >= threshold if threshold is not None else summary > 0
+        return dict(enumerate(hit.tolist()))
     reader = getattr(dataset, "episode_reader", None)  # a SourceDataset: one episode's column at a time
     if reader is None:
         values = np.asarray(dataset.hf_dataset.select_columns([key]).with_format("numpy")[:][key], np.float64)

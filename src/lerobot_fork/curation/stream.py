@@ -38,7 +38,8 @@ class Scan:
     first_states: np.ndarray  # [E, D] float64 first frame of the mined state columns, row k: the k-th episode
     #                           scanned (curate scans every episode in order: row e is episode e)
     warnings: list  # one line each
-    flags: dict  # {feature: {episode: float}} next.success: 1.0 where any frame is true; next.reward: the last
+    flags: dict  # {feature: [E] float64} row k as first_states: next.success 1.0 where any frame is true;
+    #              next.reward: the last
     discrete: list | None  # action columns with at most `max_distinct` values (None: not asked)
 
 
@@ -46,7 +47,7 @@ class Scan:
 class ScanPart:
     first_states: np.ndarray  # [n, D] of the part's episodes
     checks: tuple  # (state Warnings, action Warnings)
-    flags: dict
+    flags: dict  # {feature: [n] float64} of the part's episodes
     distinct: dict | None  # {action column: its distinct values}, columns past the cap dropped
 
 
@@ -172,7 +173,7 @@ class EpisodeInputs:
 
         episodes = list(episodes)
         first = np.empty((len(episodes), sum(self._widths[0])))  # [n, D]: rows copied, keeping no episode alive
-        checks, found = (Warnings(), Warnings()), {key: {} for key in flags}
+        checks, found = (Warnings(), Warnings()), {key: np.empty(len(episodes)) for key in flags}
         distinct = None if max_distinct is None else {j: np.empty(0) for j in range(sum(self._widths[1]))}
         for k, ep in enumerate(episodes):
             rows = self.reader.table(ep)  # every column decoded: a damaged file is named here
@@ -185,7 +186,7 @@ class EpisodeInputs:
                 values = self.reader.columns(ep, [key], rows=rows).reshape(-1)  # [T]
                 if not np.all(np.isfinite(values)):
                     raise ForkError("holds NaN or inf", file=self.reader.path(ep), episode=ep, key=key)
-                found[key][ep] = float(np.any(values != 0)) if key == SUCCESS_FEATURE else float(values[-1])
+                found[key][k] = float(np.any(values != 0)) if key == SUCCESS_FEATURE else float(values[-1])
             if distinct is not None:
                 distinct = merge_distinct(distinct, {j: act[:, j] for j in distinct}, max_distinct)
         return ScanPart(first, checks, found, distinct)
@@ -231,16 +232,16 @@ def scan(engine, factory, inputs: EpisodeInputs, episodes, *, flags=(), max_dist
     from lerobot_fork.curation.engines import chunks
     from lerobot_fork.curation.roles import merge_distinct
 
-    episodes, flags = list(episodes), tuple(flags)
+    episodes, flags = episodes if isinstance(episodes, range) else list(episodes), tuple(flags)  # ranges slice
     items = [(episodes[r.start:r.stop], flags, max_distinct)
              for r in chunks(len(episodes), SCAN_PART if part is None else part)]
-    first, checks, found = [], None, {key: {} for key in flags}
+    first, checks, found = [], None, {key: [] for key in flags}
     distinct = None if max_distinct is None else {j: np.empty(0) for j in range(sum(inputs._widths[1]))}
     with tqdm(total=len(episodes), desc="scan", unit="episode", disable=not progress) as bar:
         for result, (eps, *_) in zip(engine.imap(factory, _scan_job, items, desc="scan"), items):
             first.append(result.first_states)
             for key in flags:
-                found[key].update(result.flags[key])
+                found[key].append(result.flags[key])
             checks = result.checks if checks is None else tuple(a.merge(b) for a, b in zip(checks, result.checks))
             if distinct is not None:
                 distinct = merge_distinct(distinct, result.distinct, max_distinct)
@@ -248,6 +249,7 @@ def scan(engine, factory, inputs: EpisodeInputs, episodes, *, flags=(), max_dist
     dtype = inputs.dtype_lines()
     lines = dtype[0] + (checks[0].lines() if checks else []) + dtype[1] + (checks[1].lines() if checks else [])
     first = np.concatenate(first) if first else np.empty((0, sum(inputs._widths[0])))
+    found = {key: np.concatenate(parts) if parts else np.empty(0) for key, parts in found.items()}
     return Scan(first, lines, found, None if distinct is None else sorted(distinct))
 
 
@@ -257,7 +259,7 @@ def calibration_episodes(labels, lengths, miner, limit: int | None = None) -> li
     if getattr(miner, "detector", None) != "auto":
         return []
     limit = CALIBRATION_SUCCESSES if limit is None else limit
-    eligible = [e for e in sorted(labels.success) if labels.success[e] and int(lengths[e]) >= miner.min_length]
+    eligible = np.flatnonzero(labels.success & (np.asarray(lengths) >= miner.min_length)).tolist()
     if len(eligible) <= limit:
         return eligible
     picks = np.unique(np.round(np.linspace(0, len(eligible) - 1, limit)).astype(np.int64))

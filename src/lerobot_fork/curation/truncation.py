@@ -6,6 +6,7 @@ import json
 import os
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 COLUMNS = ["episode_index", "pair_id", "role", "split", "length", "tau_s", "tau_f", "fork_time", "keep_len",
@@ -14,67 +15,126 @@ COLUMNS = ["episode_index", "pair_id", "role", "split", "length", "tau_s", "tau_
 TABLE_NAME = "lerobot_fork_truncation"
 
 
-def keep_plan(records, lengths, pairs, mined, curation, held_out, rule) -> dict:
-    """{episode: (split, keep, multiplicity)} for every source episode. pairs: [(pid, s, f, dist)]; mined: pair
-    ids of train pairs with a fork; curation: {episode: (keep, multiplicity)} the rule gave the mined pairs;
-    held_out: pair ids left out of this split. Unpaired episodes and pairs the miner skipped: successes stay
-    whole, failures are kept whole only by bc_all."""
-    pair_of = episode_pairs(pairs)
-    plan = {}
-    for rec in records:
-        ep = rec["episode_index"]
-        pids = pair_of.get(ep, [])
-        if pids and all(pid in held_out for pid in pids):
-            plan[ep] = ("held_out", 0, 0)
-        elif any(pid in mined for pid in pids):
-            plan[ep] = ("train", *curation[ep])
-        else:
-            whole = rec["role"] == "success" or rule == "bc_all"
-            plan[ep] = ("unpaired" if not pids else "skipped", *((int(lengths[ep]), 1) if whole else (0, 0)))
-    return plan
+def keep_plan(records, lengths, pairs, mined, curation, held_out, rule) -> tuple:
+    """(split [E] object, keep [E] int64, multiplicity [E] int64) of every source episode 0..E-1 (`records`, an
+    EpisodeRecords, in episode order). pairs: [(pid, s, f, dist)]; mined: pair ids of train pairs with a fork;
+    curation: the rule's Curation of the mined pairs (None when there are none); held_out: pair ids left out of
+    this split. Unpaired episodes and pairs the miner skipped: successes stay whole, failures are kept whole only
+    by bc_all."""
+    n = len(records)
+    lengths = np.asarray(lengths, np.int64)[:n]
+    pid, s, f = _pair_columns(pairs)
+    ends = np.concatenate([s, f])
+    count = np.bincount(ends, minlength=n)  # [E] pairs of each episode
+    in_mined = np.tile(np.isin(pid, list(mined)), 2).astype(np.int64)
+    in_held = np.tile(np.isin(pid, list(held_out)), 2).astype(np.int64)
+    n_mined = np.bincount(ends, weights=in_mined, minlength=n)
+    n_held = np.bincount(ends, weights=in_held, minlength=n)
+    held, train = (count > 0) & (n_held == count), (count > 0) & (n_held < count) & (n_mined > 0)
+    rest = ~held & ~train
+    whole = rest & (records.success | (rule == "bc_all"))
+    keep, mult = np.where(whole, lengths, 0), whole.astype(np.int64)
+    if train.any():
+        cur_keep, cur_mult = np.zeros(n, np.int64), np.zeros(n, np.int64)
+        episodes = np.asarray(curation.episodes, np.int64)
+        eps, last = np.unique(episodes[::-1], return_index=True)  # an episode listed twice: its last entry
+        last = len(episodes) - 1 - last
+        cur_keep[eps], cur_mult[eps] = np.asarray(curation.keep)[last], np.asarray(curation.multiplicity)[last]
+        keep, mult = np.where(train, cur_keep, keep), np.where(train, cur_mult, mult)
+    split = _labels(np.where(held, 0, np.where(train, 1, np.where(count == 0, 2, 3))),
+                    ("held_out", "train", "unpaired", "skipped"))
+    return split, keep.astype(np.int64), mult.astype(np.int64)
 
 
-def episode_pairs(pairs) -> dict:
-    """{episode: [pair ids]}: one pair per episode, except a success that nearest pairing gave several failures."""
-    out: dict = {}
-    for pid, s, f, _ in pairs:
-        for ep in (s, f):
-            out.setdefault(ep, []).append(pid)
-    return out
+def truncation_table(records, lengths, pairs, forks, curation, held_out, skipped, *, rule, config_hash):
+    """The truncation table (COLUMNS, then skip_reason where a pair was skipped and pair_ids where a success is in
+    several pairs), one row per source episode 0..E-1 in order (see keep_plan); forks: {pid: ForkSummary} of the
+    mined train pairs; skipped: {pid: reason}. Built as columns: a dict per row costs 0.5 KB an episode."""
+    n = len(records)
+    split, keep, mult = keep_plan(records, lengths, pairs, set(forks), curation, held_out, rule)
+    pid, s, f = _pair_columns(pairs)
+    n_pairs = len(pid)
+    first = np.full(n, -1, np.int64)  # [E] the episode's first pair (a success in several pairs: its first one)
+    for ends in (f, s):
+        eps, at = np.unique(ends, return_index=True)
+        first[eps] = at
+    paired = first >= 0
+    at = np.where(paired, first, n_pairs)  # per-pair columns below have a last row for the unpaired
+    pid = np.append(pid, 0)
+    dist = np.array([np.nan if p[3] is None else float(p[3]) for p in pairs] + [np.nan], np.float64)
+    has_fork, fallback = np.zeros(n_pairs + 1, bool), np.zeros(n_pairs + 1, bool)
+    fork_values = np.ones((n_pairs + 1, 5), np.float64)  # tau_s, tau_f, tf, score_max, score_median
+    for k, pair_id in enumerate(pid[:n_pairs].tolist()):
+        fork = forks.get(pair_id)
+        if fork is not None:
+            has_fork[k], fallback[k] = True, bool(fork.fallback)
+            fork_values[k] = fork.tau_s, fork.tau_f, fork.tf, fork.score_max, fork.score_median
+    mined = paired & has_fork[at]
+    values = fork_values[at]
+    role = _labels(np.where(~paired, 0, np.where(records.success, 1, 2)), ("unpaired", "success", "failure"))
+    columns = {
+        "episode_index": records.episode.copy(), "pair_id": _ints(pid[at], paired), "role": role, "split": split,
+        "length": np.asarray(lengths, np.int64)[:n].copy(),
+        "tau_s": _ints(values[:, 0], mined), "tau_f": _ints(values[:, 1], mined),
+        "fork_time": _floats(values[:, 1] / values[:, 2], mined),
+        "keep_len": keep, "multiplicity": mult,
+        "score_max": _floats(values[:, 3], mined), "score_median": _floats(values[:, 4], mined),
+        "fallback": pd.arrays.BooleanArray(fallback[at] & mined, ~mined),
+        **{key: _truth(records.truth(key), key) for key in ("true_fork", "command_fork", "failure_mode")},
+        "init_distance": _floats(dist[at], ~np.isnan(dist[at])),
+        "rule": _labels(np.zeros(n, np.int64), (rule,)), "config_hash": _labels(np.zeros(n, np.int64), (config_hash,)),
+    }
+    extra = {}
+    skip = np.array([p in skipped for p in np.where(paired, pid[at], -1).tolist()], bool) if skipped else None
+    if skip is not None and skip.any():
+        reason = np.full(n, np.nan, dtype=object)
+        for e in np.flatnonzero(skip).tolist():
+            reason[e] = skipped[int(pid[at[e]])]
+        extra["skip_reason"] = reason
+    if len(s) != len(np.unique(s)):  # nearest pairing gave a success several failures: every pair of each
+        of: dict = {}
+        for pair_id, a, b in zip(pid[:n_pairs].tolist(), s.tolist(), f.tolist()):
+            for ep in (a, b):
+                of.setdefault(ep, []).append(str(pair_id))
+        extra["pair_ids"] = np.array([",".join(of.get(e, [])) for e in range(n)], dtype=object)
+        if "skip_reason" in extra and not skip[0]:  # a frame of row dicts orders its columns as they first appear
+            extra = {"pair_ids": extra["pair_ids"], "skip_reason": extra["skip_reason"]}
+    return pd.DataFrame({**columns, **extra})
 
 
-def truncation_rows(records, lengths, pairs, forks, curation, held_out, skipped, *, rule, config_hash):
-    """Rows for every episode (see keep_plan); forks: {pid: PairFork} of the mined train pairs; skipped:
-    {pid: reason}."""
-    plan = keep_plan(records, lengths, pairs, set(forks), curation, held_out, rule)
-    by_episode, pair_of = {}, episode_pairs(pairs)
-    for pid, s, f, dist in pairs:  # a success in several pairs: its first one
-        for ep, role in ((s, "success"), (f, "failure")):
-            by_episode.setdefault(ep, (pid, role, dist))
-    shared = any(len(p) > 1 for p in pair_of.values())
-    rows = []
-    for rec in records:
-        ep = rec["episode_index"]
-        pid, role, dist = by_episode.get(ep, (None, "unpaired", None))
-        fork = forks.get(pid)
-        split, keep, mult = plan[ep]
-        rows.append({
-            "episode_index": int(ep), "pair_id": None if pid is None else int(pid), "role": role, "split": split,
-            "length": int(lengths[ep]),
-            "tau_s": None if fork is None else int(fork.tau_s), "tau_f": None if fork is None else int(fork.tau_f),
-            "fork_time": None if fork is None else float(fork.tau_f / fork.tf),
-            "keep_len": int(keep), "multiplicity": int(mult),
-            "score_max": None if fork is None else float(fork.score_max),
-            "score_median": None if fork is None else float(fork.score_median),
-            "fallback": None if fork is None else bool(fork.fallback),
-            "true_fork": rec.get("true_fork"), "command_fork": rec.get("command_fork"),
-            "failure_mode": rec.get("failure_mode"),
-            "init_distance": None if dist is None else float(dist),
-            "rule": rule, "config_hash": config_hash,
-            **({"skip_reason": skipped[pid]} if pid in skipped else {}),
-            **({"pair_ids": ",".join(str(p) for p in pair_of.get(ep, []))} if shared else {}),
-        })
-    return rows
+def _pair_columns(pairs) -> tuple:
+    """(pair id [P], success [P], failure [P]) int64 of [(pid, s, f, dist)]."""
+    if not len(pairs):
+        return (np.zeros(0, np.int64),) * 3
+    pid, s, f = (np.array([p[k] for p in pairs], np.int64) for k in range(3))
+    return pid, s, f
+
+
+def _labels(codes: np.ndarray, names: tuple) -> np.ndarray:
+    """[E] object array of names[code]: E references to len(names) strings (np.where on strings and np.full
+    make a string object per row, 50 B each)."""
+    table = np.empty(len(names), dtype=object)
+    table[:] = names
+    return table[codes]
+
+
+def _ints(values: np.ndarray, present: np.ndarray) -> pd.arrays.IntegerArray:
+    return pd.arrays.IntegerArray(np.where(present, values, 0).astype(np.int64), ~present)
+
+
+def _floats(values: np.ndarray, present: np.ndarray):
+    """float64 with NaN where absent, or an object column of None when none is present (as pandas makes of a
+    column of Nones)."""
+    if not present.any():
+        return np.full(len(present), None, dtype=object)
+    return np.where(present, values, np.nan).astype(np.float64)
+
+
+def _truth(values: list, key: str):
+    """The sidecar's ground-truth column as the table holds it: Int64 forks, failure modes as objects."""
+    if key == "failure_mode":
+        return pd.Series(values, dtype=object).to_numpy()
+    return pd.array(values, dtype="Int64")
 
 
 def to_frame(rows) -> pd.DataFrame:

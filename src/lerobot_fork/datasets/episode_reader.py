@@ -36,10 +36,13 @@ class EpisodeReader:
         self._to = episodes_column(episodes, "dataset_to_index", np.int64)  # [E]
         chunk = episodes_column(episodes, "data/chunk_index", np.int64)
         file = episodes_column(episodes, "data/file_index", np.int64)
-        self._file_of = list(zip(chunk.tolist(), file.tolist()))  # [E] (chunk, file)
+        self._chunk, self._file_index = chunk, file  # [E] each (a tuple an episode costs 70 B)
         self._file_start: dict = {}  # (chunk, file) -> global index of its first row
-        for ep, key in enumerate(self._file_of):
-            self._file_start[key] = min(self._file_start.get(key, self._from[ep]), self._from[ep])
+        keys, inverse = np.unique(np.stack([chunk, file], axis=1), axis=0, return_inverse=True)
+        starts = np.full(len(keys), np.iinfo(np.int64).max, np.int64)
+        np.minimum.at(starts, inverse.reshape(-1), self._from)
+        for (c, f), start in zip(keys.tolist(), starts.tolist()):
+            self._file_start[(c, f)] = start
         self._open: OrderedDict = OrderedDict()  # (chunk, file) -> (ParquetFile, row-group starts [G + 1])
         self._starts: dict = {}  # (chunk, file) -> row-group starts, kept when the file is closed (8 B a group)
         self._max_open = max_open
@@ -53,17 +56,17 @@ class EpisodeReader:
 
     def file_of(self, ep: int) -> tuple[int, int]:
         """(chunk, file) of the data file holding episode `ep`."""
-        return self._file_of[ep]
+        return int(self._chunk[ep]), int(self._file_index[ep])
 
     def path(self, ep: int) -> Path:
-        chunk, file = self._file_of[ep]
+        chunk, file = self.file_of(ep)
         return self.root / self.meta.data_path.format(chunk_index=chunk, file_index=file)
 
     def table(self, ep: int, columns=None, stop: int | None = None) -> pa.Table:
         """Frames [0, stop) of episode `ep` (stop None: all) as an Arrow table of `columns` (None: all)."""
         if not 0 <= ep < len(self._from):
             raise ForkError(f"no episode {ep} (the dataset has {len(self._from)})", file=self.root, episode=ep)
-        key = self._file_of[ep]
+        key = self.file_of(ep)
         handle, starts = self._file(key, ep)
         first = int(self._from[ep] - self._file_start[key])
         n = self.length(ep) if stop is None else min(int(stop), self.length(ep))
