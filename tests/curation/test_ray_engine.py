@@ -258,6 +258,9 @@ def test_a_failed_job_stops_the_other_jobs_before_the_error_reaches_the_caller(c
         (tmp_path / f"{item}.done").write_text("late")
 
     with RayEngine(workers=2) as engine:
+        # both actors up first: one actor starting seconds after the other (a loaded machine) would run the
+        # other's jobs to their end before job 0 has even started, and nothing would be left to stop
+        assert list(engine.imap(dict, lambda context, item: item, range(4))) == [0, 1, 2, 3]
         with pytest.raises(ValueError, match="part 0 is bad"):
             list(engine.imap(dict, job, range(6)))
         time.sleep(4)  # long enough for every job sent to have finished, had it not been stopped
