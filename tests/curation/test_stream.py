@@ -134,6 +134,33 @@ def test_the_write_holds_no_per_pair_bookkeeping_but_the_table_and_the_plan(synt
     assert seen == {"summaries": 0, "rule pairs": 0, "records": 0}
 
 
+def test_mining_holds_per_episode_bookkeeping_as_arrays(synthetic, tmp_path, monkeypatch):
+    """While mining runs, what is per episode is arrays: the labels and the scan's flags are not dicts keyed by
+    episode, and no list holds a record dict or an index per episode (curation/records.py). Fails on 13687ab."""
+    import gc
+
+    root, labels = synthetic
+    n, real, found = 18, stream.mine_in_batches, {}
+
+    def census(*args, **kwargs):
+        gc.collect()
+        objects = gc.get_objects()
+        # (gc does not list a dict of ints and bools: the labels and the scan's flags are looked at directly)
+        found["per-episode dicts"] = [type(o.success).__name__ for o in objects if isinstance(o, Labels)] + [
+            type(v).__name__ for o in objects if isinstance(o, stream.Scan) for v in o.flags.values()]
+        found["per-episode dicts"] = [t for t in found["per-episode dicts"] if t != "ndarray"]
+        found["per-episode lists"] = [  # [episode] or [record dict]
+            type(o[0]).__name__ for o in objects if isinstance(o, list) and len(o) == n
+            and ((o == list(range(n)) and all(type(v) is int for v in o))
+                 or all(isinstance(v, dict) and "episode_index" in v for v in o))]
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(stream, "mine_in_batches", census)
+    res = curate("local/syn", root, "local/out", tmp_path / "out", CurateConfig(labels=str(labels)), progress=False)
+    assert res.summary["episodes_in"] == n
+    assert found == {"per-episode dicts": [], "per-episode lists": []}
+
+
 def test_the_curated_episodes_repeat_each_source_episode_its_multiplicity():
     from lerobot_fork.curation.curate import CuratedEpisodes
 
