@@ -9,6 +9,9 @@ an open Parquet writer holds per row group.
     # returns; --tracemalloc adds Python's traced memory and the 8 allocation sites that grew most since the
     # last mark (numpy arrays included; Arrow's buffers are not Python's: see the pool column)
     HF_HUB_OFFLINE=1 .venv/bin/python benchmarks/mem_curate.py phases outputs/bench_scale/synthetic_1000 --tracemalloc
+    # opening a source's metadata alone: RSS after it, after malloc_trim (glibc's kept memory let go), after
+    # Arrow's pool releases what it keeps (pyarrow's MemoryPool.release_unused), and what the pool still holds
+    HF_HUB_OFFLINE=1 .venv/bin/python benchmarks/mem_curate.py open outputs/bench_scale/synthetic_100000
     # an open ParquetWriter's memory as it writes a file's rows again in row groups of --rows (lerobot's layouts:
     # meta/episodes 10 episodes a group, data one episode a group)
     .venv/bin/python benchmarks/mem_curate.py writer OUT/meta/episodes/chunk-000/file-000.parquet --rows 10
@@ -161,6 +164,22 @@ def phase_memory(source: Path, labels: Path, trace: bool) -> None:
     stop.set()
 
 
+def open_memory(source: Path) -> None:
+    import pyarrow as pa
+
+    import lerobot_fork.curation.curate  # noqa: F401 - what curate has imported before it opens the source
+    from lerobot_fork.datasets.source import open_source_metadata
+
+    pool = pa.default_memory_pool()
+    print(f"before the open: live {_live()[1]:.0f} MB (Arrow's pool: {pool.backend_name})")
+    dataset = open_source_metadata(f"local/{source.name}", source, progress=False)
+    rss, live = _live()
+    pool.release_unused()
+    print(f"after it: RSS {rss:.0f} MB, after malloc_trim {live:.0f} MB, after Arrow's release_unused {_rss():.0f} MB; "
+          f"Arrow's pool holds {pa.total_allocated_bytes() / 1e6:.0f} MB, meta.episodes "
+          f"{dataset.meta.episodes.data.nbytes / 1e6:.0f} MB ({dataset.meta.total_episodes} episodes)")
+
+
 def writer_memory(path: Path, rows: int) -> None:
     import pyarrow.parquet as pq
 
@@ -192,6 +211,8 @@ def main(argv=None) -> int:
     ph = sub.add_parser("phases")
     ph.add_argument("source", type=Path, help="a LeRobotDataset folder with <name>_labels.parquet beside it")
     ph.add_argument("--tracemalloc", action="store_true")
+    o = sub.add_parser("open")
+    o.add_argument("source", type=Path)
     w = sub.add_parser("writer")
     w.add_argument("parquet", type=Path)
     w.add_argument("--rows", type=int, default=10)
@@ -202,6 +223,8 @@ def main(argv=None) -> int:
           f"{' (dirty)' if revision.get('dirty') else ''}")
     if args.what == "curate":
         curate_memory(args.source, args.source.with_name(f"{args.source.name}_labels.parquet"))
+    elif args.what == "open":
+        open_memory(args.source)
     elif args.what == "phases":
         phase_memory(args.source, args.source.with_name(f"{args.source.name}_labels.parquet"), args.tracemalloc)
     else:
