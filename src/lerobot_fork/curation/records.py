@@ -27,9 +27,9 @@ class EpisodeRecords:
 
     @classmethod
     def of_labels(cls, labels, first_states: np.ndarray, sidecar: dict | None) -> EpisodeRecords:
-        """Episodes 0..E-1 of `labels` (curation.labels). Pair ids: the labels', else the sidecar's where every episode has one. Initial
-        state: the sidecar's (the simulator state) where there is one, else the first frame of the mined state
-        columns (`first_states`, [E, D], row e episode e)."""
+        """Episodes 0..E-1 of `labels` (curation.labels). Pair ids: the labels', else the sidecar's where every
+        episode has one. Initial state: the sidecar's (the simulator state) where there is one, else the first
+        frame of the mined state columns (`first_states`, [E, D], row e episode e)."""
         episode = np.arange(len(labels.success), dtype=np.int64)
         success = np.asarray(labels.success, bool)
         side = None

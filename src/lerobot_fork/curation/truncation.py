@@ -9,6 +9,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from lerobot_fork.curation.records import TRUTH_KEYS
+
 COLUMNS = ["episode_index", "pair_id", "role", "split", "length", "tau_s", "tau_f", "fork_time", "keep_len",
            "multiplicity", "score_max", "score_median", "fallback", "true_fork", "command_fork", "failure_mode",
            "init_distance", "rule", "config_hash"]
@@ -80,7 +82,7 @@ def truncation_table(records, lengths, pairs, forks, curation, held_out, skipped
         "keep_len": keep, "multiplicity": mult,
         "score_max": _floats(values[:, 3], mined), "score_median": _floats(values[:, 4], mined),
         "fallback": pd.arrays.BooleanArray(fallback[at] & mined, ~mined),
-        **{key: _truth(records.truth(key), key) for key in ("true_fork", "command_fork", "failure_mode")},
+        **{key: _truth(records.truth(key), key) for key in TRUTH_KEYS},
         "init_distance": _floats(dist[at], ~np.isnan(dist[at])),
         "rule": _labels(np.zeros(n, np.int64), (rule,)), "config_hash": _labels(np.zeros(n, np.int64), (config_hash,)),
     }
