@@ -32,8 +32,8 @@ PAIRINGS = ("auto", "ids", "initial", "nearest")
 
 
 def pair_episodes(records, *, file=None, max_distance: float | None = None, mode: str = "auto") -> EpisodePairs:
-    """Pairs from episode records (an EpisodeRecords, or record dicts: episode_index, success, pair_id,
-    init_state). mode: auto (stored pair ids where every episode has one, else initial states) | ids | initial
+    """Pairs from episode records (an EpisodeRecords, or record dicts: episode_index, role (else
+    success), pair_id, init_state). mode: auto (stored pair ids where every episode has one, else initial states) | ids | initial
     (optimal one-to-one assignment) | nearest (each failure with its nearest success). With stored pair ids, each
     id must hold exactly one success and one failure: anything else is an error naming the pair. max_distance
     None: `auto_pair_distance` of the successes' initial states."""
