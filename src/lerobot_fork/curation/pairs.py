@@ -32,11 +32,11 @@ PAIRINGS = ("auto", "ids", "initial", "nearest")
 
 
 def pair_episodes(records, *, file=None, max_distance: float | None = None, mode: str = "auto") -> EpisodePairs:
-    """Pairs from episode records (an EpisodeRecords, or record dicts: episode_index, role (else
-    success), pair_id, init_state). mode: auto (stored pair ids where every episode has one, else initial states) | ids | initial
-    (optimal one-to-one assignment) | nearest (each failure with its nearest success). With stored pair ids, each
-    id must hold exactly one success and one failure: anything else is an error naming the pair. max_distance
-    None: `auto_pair_distance` of the successes' initial states."""
+    """Pairs from episode records (an EpisodeRecords, or record dicts: episode_index, role (else success),
+    pair_id, init_state). mode: auto (stored pair ids where every episode has one, else initial states) | ids |
+    initial (optimal one-to-one assignment) | nearest (each failure with its nearest success). With stored pair
+    ids, each id must hold exactly one success and one failure: anything else is an error naming the pair.
+    max_distance None: `auto_pair_distance` of the successes' initial states."""
     if mode not in PAIRINGS:
         raise ForkError(f"pairing must be one of {PAIRINGS}, got {mode!r}", key="pairing")
     records = EpisodeRecords.of(records)
