@@ -96,3 +96,26 @@ def test_late_k_bounds_and_canonical_name():
     assert canonical_rule("late+016") == "late+16" and canonical_rule("late+0") == "late+0"
     with pytest.raises(ForkError, match="K >= 0"):
         apply_rule("late_k", p, k=-5)
+
+
+@pytest.mark.parametrize("rule", ["cop_prefix", "bc_all", "bc_success", "bc_success_equal_transitions",
+                                  "midpoint_prefix", "shuffled_prefix", "global_median_prefix",
+                                  "mismatched_fork_prefix", "late+5"])
+@pytest.mark.parametrize("ids", ["strings", "ints"])
+def test_the_rules_curate_the_same_from_columns_as_from_pair_objects(rule, ids):
+    from lerobot_fork.core import FailureForks
+
+    p = _pairs(9, seed=4)
+    if ids == "ints":
+        p = [FailureFork(q.pair_id, 2 * q.pair_id, 2 * q.pair_id + 1, *(q.success_len, q.failure_len, q.keep_len))
+             for q in p]
+    columns = FailureForks.of(p)
+    assert columns.success.dtype == (object if ids == "strings" else np.int64) and len(columns) == 9
+    a, b = apply_rule(rule, p, seed=3), apply_rule(rule, columns, seed=3)
+    assert a.episodes == b.episodes and [type(e) for e in b.episodes] == [type(e) for e in a.episodes]
+    np.testing.assert_array_equal(a.keep, b.keep)
+    np.testing.assert_array_equal(a.multiplicity, b.multiplicity)
+    bad = FailureForks(columns.pair_id, columns.success, columns.failure, columns.success_len, columns.failure_len,
+                       columns.failure_len + np.arange(9) // 8)  # the last pair keeps more than it has
+    with pytest.raises(ForkError, match="pair 8: keep_len"):
+        apply_rule(rule, bad)

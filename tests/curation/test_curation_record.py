@@ -3,6 +3,7 @@ curation hash that changes with every setting that changes what is curated."""
 
 import json
 
+import numpy as np
 import pytest
 
 from lerobot_fork.curation.curate import CurateConfig, curate
@@ -67,3 +68,41 @@ def test_roles_from_the_roles_file_or_given_explicitly_give_identical_forks(tmp_
     assert a.summary["roles"]["source"]["quaternions"] == "roles file"
     assert b.summary["roles"]["source"]["quaternions"] == "override"
     assert _forks(a) == _forks(b)
+
+
+@pytest.mark.parametrize("items", [[], [{"episode_index": 0, "keep_len": 5}],
+                                   [{"a": k, "b": [k, None], "c": {"d": "é"}} for k in range(3)]])
+def test_the_streamed_record_is_byte_for_byte_json_dump(tmp_path, items):
+    from lerobot_fork.curation.curate import write_json
+
+    head = {"format": "x", "miner": {"chunk": 8, "w": [0.5, 1.0]}, "warnings": []}
+    write_json(tmp_path / "m" / "r.json", head, "episodes", iter(items))
+    assert (tmp_path / "m" / "r.json").read_text() == json.dumps({**head, "episodes": items}, indent=1)
+    assert [p.name for p in (tmp_path / "m").iterdir()] == ["r.json"]  # no partial file left
+    with pytest.raises(ValueError, match="episodes"):
+        write_json(tmp_path / "m" / "r.json", {**head, "episodes": []}, "episodes", [])
+
+
+def test_the_curation_hash_of_pair_columns_is_the_hash_of_the_whole_text():
+    """curation_hash encodes the pairs in pieces: the same sha256 as the text written at once (what earlier
+    records' hashes are of), for more pairs than one piece."""
+    import hashlib
+
+    from lerobot_fork.curation.curate import _config_record, curation_hash
+    from lerobot_fork.curation.pairs import PairColumns
+
+    rng = np.random.default_rng(1)
+    n = 25_003
+    pairs = PairColumns(rng.permutation(n), rng.integers(0, 10**6, n), rng.integers(0, 10**6, n))
+    summary = {"miner": {"chunk": 8}, "roles": {"state": ["a"]}, "calibration": None, "pairing": "stored pair ids",
+               "labels": {"source": "labels file x"}, "rule": "ignored"}
+    config = CurateConfig(seed=3)
+    whole = json.dumps({"config": _config_record(config), "miner": {"chunk": 8}, "roles": {"state": ["a"]},
+                        "calibration": None, "pairing": "stored pair ids", "labels": "labels file x",
+                        "pairs": [[str(p), int(s), int(f)] for p, s, _, f in zip(pairs.pair_id, pairs.success,
+                                                                                 pairs.distance, pairs.failure)]},
+                       sort_keys=True, default=str).encode()
+    expected = hashlib.sha256(whole).hexdigest()[:12]
+    assert curation_hash(summary, config, pairs) == expected
+    assert curation_hash(summary, config, [(p, s, f) for p, s, f, _ in pairs]) == expected
+    assert curation_hash(summary, config, pairs[:-1]) != expected

@@ -69,3 +69,15 @@ def test_initial_state_pairing_and_its_errors():
         pair_episodes(ragged)
     with pytest.raises(ForkError, match="no failed episodes"):
         pair_episodes(_dicts([True, True]))
+
+
+def test_pair_columns_iterate_and_index_as_pair_tuples():
+    from lerobot_fork.curation.pairs import PairColumns
+
+    tuples = [(4, 0, 1, None), (2, 3, 2, 0.5), (9, 5, 4, None)]
+    cols = PairColumns.of(tuples)
+    assert list(cols) == tuples and cols == tuples and len(cols) == 3 and PairColumns.of(cols) is cols
+    assert cols[1] == (2, 3, 2, 0.5) and all(type(v) is int for v in cols[0][:3])
+    assert list(cols[np.array([2, 0])]) == [tuples[2], tuples[0]] and list(cols[1:]) == tuples[1:]
+    assert cols.pair_id.dtype == np.int64 and np.isnan(cols.distance[[0, 2]]).all()
+    assert PairColumns.of([]) == [] and len(PairColumns([], [], [])) == 0

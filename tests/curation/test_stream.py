@@ -161,6 +161,46 @@ def test_mining_holds_per_episode_bookkeeping_as_arrays(synthetic, tmp_path, mon
     assert found == {"per-episode dicts": [], "per-episode lists": []}
 
 
+def _pair_like(v) -> bool:
+    """A fork summary, or a (pair id, success, failure, distance) tuple."""
+    from lerobot_fork.core.forks import ForkSummary
+
+    return isinstance(v, ForkSummary) or (isinstance(v, tuple) and len(v) == 4
+                                          and all(type(x) is int for x in v[:3]))
+
+
+def test_pairs_and_forks_are_columns_from_pairing_to_the_table(synthetic, tmp_path, monkeypatch):
+    """From the pairs to the truncation table, what is per pair is arrays (PairColumns, ForkTable, FailureForks):
+    no tuple, fork summary or rule pair object each, and the initial states are let go once paired. Fails on
+    37ff475 (a list of usable pair tuples, a dict of ForkSummary, a FailureFork per train pair)."""
+    import gc
+
+    import lerobot_fork.curation.curate as curate_module
+    from lerobot_fork.core.forks import ForkSummary, ForkTable
+    from lerobot_fork.core.rules import FailureFork
+    from lerobot_fork.curation.pairs import PairColumns
+    from lerobot_fork.curation.records import EpisodeRecords
+
+    root, labels = synthetic
+    real, found = curate_module.truncation_table, {}
+
+    def census(records, lengths, pairs, forks, *args, **kwargs):
+        gc.collect()
+        objects = gc.get_objects()
+        found["types"] = (type(pairs).__name__, type(forks).__name__)
+        found["objects"] = sum(isinstance(o, (ForkSummary, FailureFork)) for o in objects)
+        found["per-pair"] = [type(o).__name__ for o in objects if isinstance(o, (list, dict)) and len(o) == 9
+                             and all(_pair_like(v) for v in (o.values() if isinstance(o, dict) else o))]
+        found["states"] = [o.init_state for o in objects if isinstance(o, EpisodeRecords)]
+        return real(records, lengths, pairs, forks, *args, **kwargs)
+
+    monkeypatch.setattr(curate_module, "truncation_table", census)
+    res = curate("local/syn", root, "local/out", tmp_path / "out", CurateConfig(labels=str(labels)), progress=False)
+    assert res.summary["pairs"] == 9
+    assert found == {"types": (PairColumns.__name__, ForkTable.__name__), "objects": 0, "per-pair": [],
+                     "states": [None]}
+
+
 def test_the_curated_episodes_repeat_each_source_episode_its_multiplicity():
     from lerobot_fork.curation.curate import CuratedEpisodes
 

@@ -12,7 +12,7 @@ from lerobot_fork.core.pairing import (
     build_nearest_manifest,
     build_pair_manifest,
 )
-from lerobot_fork.core.rules import RULES, Curation, FailureFork, apply_rule
+from lerobot_fork.core.rules import RULES, Curation, FailureFork, FailureForks, apply_rule
 from lerobot_fork.core.splits import split_pairs
 
 __all__ = [
@@ -23,6 +23,7 @@ __all__ = [
     "BatchForks",
     "Curation",
     "FailureFork",
+    "FailureForks",
     "MinerConfig",
     "OnsetConfig",
     "PairFork",

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -77,6 +77,80 @@ class ForkSummary:
     @property
     def fork_time(self) -> float:
         return self.tau_f / self.tf
+
+
+_SUMMARY_INTS = ("ts", "tf", "tau_s", "tau_f", "keep_len")
+
+
+class ForkTable(Mapping):
+    """The ForkSummary of many pairs as columns [P] (pair_id and the ints int64, fallback bool, the scores float64):
+    a mapping {pair id: ForkSummary} with integer pair ids, in row order. A ForkSummary and its dict entry cost
+    about 0.25 KB a pair; the columns 65 B."""
+
+    __slots__ = ("_index", "fallback", "keep_len", "pair_id", "score_max", "score_median", "tau_f", "tau_s", "tf",
+                 "ts")
+    FIELDS = ("pair_id", *_SUMMARY_INTS, "fallback", "score_max", "score_median")
+
+    def __init__(self, pair_id, ts, tf, tau_s, tau_f, keep_len, fallback, score_max, score_median):
+        for name, value in zip(self.FIELDS, (pair_id, ts, tf, tau_s, tau_f, keep_len)):
+            object.__setattr__(self, name, np.asarray(value, np.int64).reshape(-1))
+        self.fallback = np.asarray(fallback, bool).reshape(-1)
+        self.score_max = np.asarray(score_max, np.float64).reshape(-1)
+        self.score_median = np.asarray(score_median, np.float64).reshape(-1)
+        self._index = None  # (sorted pair ids, their rows), made on the first lookup
+
+    @classmethod
+    def of(cls, forks) -> ForkTable:
+        """`forks` itself, or the table of a BatchForks, of PairForks / ForkSummaries, or of {pid: ForkSummary}."""
+        if isinstance(forks, cls):
+            return forks
+        if isinstance(forks, BatchForks):
+            n = len(forks)
+            score_max, score_median = np.empty(n), np.empty(n)
+            for k in range(n):
+                fork = forks[k]
+                score_max[k], score_median[k] = fork.score_max, fork.score_median
+            return cls(forks.pair_ids, forks.ts, forks.tf, forks.tau_s, forks.tau_f, forks.keep_len,
+                       forks.fallback, score_max, score_median)
+        forks = list(forks.values() if isinstance(forks, Mapping) else forks)
+        return cls(*([getattr(f, name) for f in forks] for name in cls.FIELDS))
+
+    @classmethod
+    def concat(cls, tables) -> ForkTable:
+        tables = list(tables)
+        if not tables:
+            return cls(*([] for _ in cls.FIELDS))
+        return cls(*(np.concatenate([getattr(t, name) for t in tables]) for name in cls.FIELDS))
+
+    def take(self, rows) -> ForkTable:
+        """The table of `rows` (an index array or a bool mask), in that order."""
+        return ForkTable(*(getattr(self, name)[rows] for name in self.FIELDS))
+
+    def rows(self, pair_ids) -> np.ndarray:
+        """[n] int64 row of each of `pair_ids`, -1 where the table has none."""
+        if self._index is None:
+            order = np.argsort(self.pair_id, kind="stable")
+            self._index = self.pair_id[order], order
+        ids, order = self._index
+        pair_ids = np.asarray(pair_ids, np.int64).reshape(-1)
+        at = np.minimum(np.searchsorted(ids, pair_ids), max(len(ids) - 1, 0))
+        found = (at < len(ids)) & (ids[at] == pair_ids) if len(ids) else np.zeros(len(pair_ids), bool)
+        return np.where(found, order[at] if len(ids) else 0, -1)
+
+    def __getitem__(self, pair_id) -> ForkSummary:
+        if isinstance(pair_id, (bool, np.bool_)) or not isinstance(pair_id, (int, np.integer)):
+            raise KeyError(pair_id)
+        k = int(self.rows([pair_id])[0])
+        if k < 0:
+            raise KeyError(pair_id)
+        return ForkSummary(int(self.pair_id[k]), *(int(getattr(self, n)[k]) for n in _SUMMARY_INTS),
+                           bool(self.fallback[k]), float(self.score_max[k]), float(self.score_median[k]))
+
+    def __iter__(self):
+        return iter(self.pair_id.tolist())
+
+    def __len__(self) -> int:
+        return len(self.pair_id)
 
 
 @dataclass(frozen=True, eq=False)

@@ -25,6 +25,43 @@ class FailureFork:
     keep_len: int  # CoP-prefix length: min(failure_len, max(min_prefix, tau_f))
 
 
+class FailureForks:
+    """Train pairs as the rules see them, as columns [P] (a FailureFork each costs about 0.2 KB with its ints):
+    pair_id, success, failure (episode ids: int64, or objects when not all integers), success_len, failure_len,
+    keep_len int64."""
+
+    __slots__ = ("failure", "failure_len", "keep_len", "pair_id", "success", "success_len")
+    FIELDS = ("pair_id", "success", "failure", "success_len", "failure_len", "keep_len")
+
+    def __init__(self, pair_id, success, failure, success_len, failure_len, keep_len):
+        self.pair_id, self.success, self.failure = (_ids(v) for v in (pair_id, success, failure))
+        self.success_len, self.failure_len, self.keep_len = (np.asarray(v, np.int64).reshape(-1)
+                                                             for v in (success_len, failure_len, keep_len))
+
+    @classmethod
+    def of(cls, pairs) -> FailureForks:
+        """`pairs` itself, or the columns of a sequence of FailureFork."""
+        if isinstance(pairs, cls):
+            return pairs
+        pairs = list(pairs)
+        return cls(*([getattr(p, name) for p in pairs] for name in cls.FIELDS))
+
+    def __len__(self) -> int:
+        return len(self.pair_id)
+
+
+def _ids(values) -> np.ndarray:
+    """[n] int64 when every id is an integer, else an object array of the ids as given."""
+    if isinstance(values, np.ndarray) and values.dtype.kind in "iu":
+        return values.astype(np.int64, copy=False).reshape(-1)
+    values = list(values)
+    if all(isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_)) for v in values):
+        return np.asarray(values, np.int64).reshape(-1)
+    out = np.empty(len(values), dtype=object)
+    out[:] = values
+    return out
+
+
 @dataclass(frozen=True)
 class Curation:
     rule: str
@@ -40,9 +77,9 @@ class Curation:
         return int((self.keep * self.multiplicity).sum())
 
 
-def _build(rule, pairs, failure_keep, success_mult=None):
-    eps = tuple(p.success for p in pairs) + tuple(p.failure for p in pairs)
-    s_keep = np.array([p.success_len for p in pairs], np.int64)
+def _build(rule, pairs: FailureForks, failure_keep, success_mult=None):
+    eps = tuple(pairs.success.tolist()) + tuple(pairs.failure.tolist())
+    s_keep = pairs.success_len
     f_keep = np.asarray(failure_keep, np.int64)
     keep = np.concatenate([s_keep, f_keep])
     s_mult = np.ones(len(pairs), np.int64) if success_mult is None else np.asarray(success_mult, np.int64)
@@ -50,8 +87,8 @@ def _build(rule, pairs, failure_keep, success_mult=None):
     return Curation(rule, eps, keep, mult)
 
 
-def _lengths(pairs):
-    return np.array([p.failure_len for p in pairs], np.int64), np.array([p.keep_len for p in pairs], np.int64)
+def _lengths(pairs: FailureForks):
+    return pairs.failure_len, pairs.keep_len
 
 
 def cop_prefix(pairs, **_):
@@ -69,7 +106,7 @@ def bc_success(pairs, **_):
 def bc_success_equal_transitions(pairs, seed=0, **_):
     """Successes only, some duplicated so the transitions match CoP-prefix's budget to within one episode:
     extra copies are added in a seeded order, cycling, while the next one still fits the budget."""
-    s_len = np.array([p.success_len for p in pairs], np.int64)
+    s_len = pairs.success_len
     budget = int(s_len.sum() + _lengths(pairs)[1].sum())
     mult = np.ones(len(pairs), np.int64)
     total = int(s_len.sum())
@@ -168,8 +205,10 @@ def canonical_rule(rule: str) -> str:
     return f"late+{k}" if name == "late_k" and k is not None else name
 
 
-def apply_rule(rule: str, pairs: Sequence[FailureFork], *, seed: int = 0, min_prefix: int = 12, k: int = 16) -> Curation:
-    """Apply a named rule. 'late+16' is accepted for late_k with k=16.
+def apply_rule(rule: str, pairs: Sequence[FailureFork] | FailureForks, *, seed: int = 0, min_prefix: int = 12,
+               k: int = 16) -> Curation:
+    """Apply a named rule to the train pairs (FailureFork objects or their FailureForks columns). 'late+16' is
+    accepted for late_k with k=16.
 
     >>> p = [FailureFork(0, "s0", "f0", 100, 80, 30)]
     >>> apply_rule("late+16", p).as_dict()
@@ -178,7 +217,9 @@ def apply_rule(rule: str, pairs: Sequence[FailureFork], *, seed: int = 0, min_pr
     rule, given_k = parse_rule(rule)
     if given_k is not None:
         k = given_k
-    for p in pairs:
-        if not 0 <= p.keep_len <= p.failure_len:
-            raise ForkError(f"pair {p.pair_id}: keep_len {p.keep_len} outside [0, {p.failure_len}]")
-    return RULES[rule](list(pairs), seed=seed, min_prefix=min_prefix, k=k)
+    pairs = FailureForks.of(pairs)
+    bad = np.flatnonzero((pairs.keep_len < 0) | (pairs.keep_len > pairs.failure_len))
+    if len(bad):
+        b = bad[0]
+        raise ForkError(f"pair {pairs.pair_id[b]}: keep_len {pairs.keep_len[b]} outside [0, {pairs.failure_len[b]}]")
+    return RULES[rule](pairs, seed=seed, min_prefix=min_prefix, k=k)

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from lerobot_fork import __version__
-from lerobot_fork.core import FailureFork, MinerConfig, apply_rule, get_preset
+from lerobot_fork.core import FailureForks, MinerConfig, apply_rule, get_preset
 from lerobot_fork.core.config import DEFAULT_PRESET
 from lerobot_fork.curation import stream
 from lerobot_fork.curation.pairs import pair_episodes
@@ -172,53 +172,62 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
             print(f"labels: {labels.source}; pairs: {len(ep_pairs.pairs)} by {ep_pairs.source}; {roles.describe()}",
                   file=sys.stderr)
 
-        usable, skipped = [], {}
-        for pid, s, f, dist in ep_pairs.pairs:
+        # the initial states ([E, D] floats) were for pairing and its distances
+        records.init_state, scan = None, None
+        pairs = ep_pairs.pairs  # PairColumns
+        short = (lengths[pairs.success] < miner.min_length) | (lengths[pairs.failure] < miner.min_length)
+        skipped = {}
+        for k in np.flatnonzero(short).tolist():
+            pid, s, f, _ = pairs[k]
             reason = _unusable(int(lengths[s]), int(lengths[f]), miner)
-            if reason is None:
-                usable.append((pid, s, f, dist))
-            elif config.on_bad_pair == "skip":
-                skipped[pid] = reason
-            else:
+            if config.on_bad_pair != "skip":
                 raise ForkError(f"pair {pid} (success episode {s}, failure episode {f}): {reason}; pass "
                                 "--on-bad-pair skip to list such pairs in the report instead", file=root, episode=f)
-        if not usable:
+            skipped[pid] = reason
+        usable = pairs[~short]
+        if not len(usable):
             raise ForkError("no usable success/failure pair", file=root)
         successes = stream.read_episodes(runner, factory, calibrate_on)  # auto's null (else none)
         forks, report_forks, calibration = stream.mine_in_batches(usable, frames_of, miner, successes,
                                                                   progress=progress, engine=runner, factory=factory,
-                                                                  roles=roles)
+                                                                  roles=roles)  # forks: a ForkTable, usable's rows
         del successes  # up to CALIBRATION_SUCCESSES episodes' arrays (30 MB at Can size): the calibration is learnt
 
-        train = set(forks) if config.train_pairs is None else set(config.train_pairs) & set(forks)
-        unknown = set(config.train_pairs or ()) - {pid for pid, *_ in ep_pairs.pairs}
-        if unknown:
-            raise ForkError(f"train pair ids not in the dataset: {sorted(unknown)[:10]}", file=root)
-        held_out = {pid for pid, *_ in ep_pairs.pairs} - train
-        rule_pairs = [FailureFork(pid, s, f, int(lengths[s]), int(lengths[f]), forks[pid].keep_len)
-                      for pid, s, f, _ in usable if pid in train]
+        in_train = np.ones(len(usable), bool)
+        if config.train_pairs is not None:
+            asked = list(config.train_pairs)
+            known = np.isin(np.asarray(asked, dtype=object), pairs.pair_id.astype(object))
+            unknown = {p for p, ok in zip(asked, known.tolist()) if not ok}
+            if unknown:
+                raise ForkError(f"train pair ids not in the dataset: {sorted(unknown)[:10]}", file=root)
+            in_train = np.isin(usable.pair_id, np.asarray(asked, np.int64))
+        train = usable[in_train]
+        train_forks = forks.take(in_train)
+        held_out = pairs.pair_id[~np.isin(pairs.pair_id, train.pair_id)]
+        rule_pairs = FailureForks(train.pair_id, train.success, train.failure, lengths[train.success],
+                                  lengths[train.failure], train_forks.keep_len)
         curation = apply_rule(config.rule, rule_pairs, seed=config.seed, min_prefix=miner.min_prefix) \
-            if rule_pairs else None
-        table = truncation_table(records, lengths, ep_pairs.pairs, {p: forks[p] for p in train}, curation, held_out,
-                                 skipped, rule=config.rule, config_hash=miner.hash())
+            if len(rule_pairs) else None
+        table = truncation_table(records, lengths, pairs, train_forks, curation, held_out, skipped,
+                                 rule=config.rule, config_hash=miner.hash())
         summary = _summary(table, ep_pairs, skipped, miner, config, repo_id, root)
         summary.update(labels=labels.as_report(), pairing_detail=ep_pairs.as_report(), roles=roles.as_report(),
                        warnings=warnings, calibration=None if calibration is None else calibration.as_report(),
                        code_revision=code_revision())
-        summary["curation_hash"] = curation_hash(summary, config, [(pid, s, f) for pid, s, f, _ in ep_pairs.pairs])
+        summary["curation_hash"] = curation_hash(summary, config, pairs)
         if table["multiplicity"].sum() == 0:
             raise ForkError(f"rule {config.rule!r} keeps no episode", file=root)
 
         plan = CuratedEpisodes.of(table)
         curations = None
         if robomimic_rules:
-            curations = {r: _rule_curation(r, rule_pairs, records, lengths, ep_pairs.pairs, held_out, config.seed,
-                                           miner) for r in robomimic_rules}
+            curations = {r: _rule_curation(r, rule_pairs, records, lengths, pairs, held_out, config.seed, miner)
+                         for r in robomimic_rules}
         # what the write and the files after it need is the table, the plan and the summary (and the records for
         # a sidecar's episodes): the rest of the per-episode bookkeeping goes before the write
         if sidecar is None:
             records = None
-        del scan, labels, ep_pairs, usable, forks, rule_pairs, curation, train, held_out
+        del labels, ep_pairs, pairs, usable, forks, train, train_forks, rule_pairs, curation, held_out
 
         def frames():
             for ep, keep, _ in plan:
@@ -242,14 +251,13 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
                                 "source_episode_index": ep, "keep_len": keep, "copy": c}
                                for k, (ep, keep, c) in enumerate(plan)]
                 write_sidecar(staging, {**sidecar, "episodes": out_records, "curation": curation_record})
-            _write_json(staging / CURATION_PATH, {"format": CURATION_FORMAT, **curation_record,
-                                                  "miner": miner.to_dict(), "curate_config": _config_record(config),
-                                                  "calibration": summary["calibration"], "labels": summary["labels"],
-                                                  "pairing": summary["pairing_detail"], "roles": roles.as_report(),
-                                                  "warnings": warnings, "episodes": [
-                                                      {"episode_index": k, "source_episode_index": ep,
-                                                       "keep_len": keep, "copy": c}
-                                                      for k, (ep, keep, c) in enumerate(plan)]})
+            write_json(staging / CURATION_PATH,
+                       {"format": CURATION_FORMAT, **curation_record, "miner": miner.to_dict(),
+                        "curate_config": _config_record(config), "calibration": summary["calibration"],
+                        "labels": summary["labels"], "pairing": summary["pairing_detail"],
+                        "roles": roles.as_report(), "warnings": warnings},
+                       "episodes", ({"episode_index": k, "source_episode_index": ep, "keep_len": keep, "copy": c}
+                                    for k, (ep, keep, c) in enumerate(plan)))
             write_roles_file(staging, quaternion_columns=roles.refs(roles.quaternion_starts, "state"),
                              discrete_action_columns=roles.refs(roles.discrete_action_columns, "action"))
             write_table(table, staging / "meta", TABLE_NAME)
@@ -384,18 +392,31 @@ def _check_rule(rule: str) -> str:
     return canonical_rule(rule)
 
 
-def _write_json(path: Path, obj) -> None:
+def write_json(path: Path, obj: dict, list_key: str | None = None, items=()) -> None:
+    """`json.dump(obj, indent=1)` into `path` atomically; with `list_key`, of `{**obj, list_key: list(items)}`
+    byte for byte, but encoding `items` one at a time (as a list, 200,000 episode dicts hold 50 MB)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.partial")
     with tmp.open("w") as f:  # json.dump writes as it encodes; dumps with indent holds every piece first
-        json.dump(obj, f, indent=1)
+        if list_key is None:
+            json.dump(obj, f, indent=1)
+        else:
+            if list_key in obj:
+                raise ValueError(f"{list_key!r} is both in obj and the streamed key")
+            head = json.dumps({**obj, list_key: []}, indent=1)  # ends in `"<list_key>": []\n}`
+            f.write(head[:-len("[]\n}")])
+            sep = "[\n  "
+            for item in items:  # two levels deep, as json.dump indents an item of a list in a dict
+                f.write(sep + json.dumps(item, indent=1).replace("\n", "\n  "))
+                sep = ",\n  "
+            f.write("[]\n}" if sep == "[\n  " else "\n ]\n}")
     os.replace(tmp, path)
 
 
 def _rule_curation(rule, rule_pairs, records, lengths, pairs, held_out, seed, miner) -> dict:
     """{episode: (keep, multiplicity)} of `rule` over every source episode (as the truncation table has it)."""
-    cur = apply_rule(rule, rule_pairs, seed=seed, min_prefix=miner.min_prefix) if rule_pairs else None
-    _, keep, mult = keep_plan(records, lengths, pairs, {p.pair_id for p in rule_pairs}, cur, held_out, rule)
+    cur = apply_rule(rule, rule_pairs, seed=seed, min_prefix=miner.min_prefix) if len(rule_pairs) else None
+    _, keep, mult = keep_plan(records, lengths, pairs, rule_pairs.pair_id, cur, held_out, rule)
     return {ep: (k, m) for ep, k, m in zip(records.episode.tolist(), keep.tolist(), mult.tolist())}
 
 
@@ -413,13 +434,26 @@ def _config_record(config: CurateConfig) -> dict:
 def curation_hash(summary: dict, config: CurateConfig, pairs) -> str:
     """Short sha256 of everything that decides what is curated: the detector's config, the curate config (rule,
     seed, pairing, labels, space and encoder, train pairs, quaternion continuity, roles overrides), the roles
-    and labels actually used, the pairs, and what a self-calibrating detector learned. `config_hash` stays the
-    detector config's own hash (what earlier records carry)."""
+    and labels actually used, the pairs (PairColumns, or (pair id, success, failure, ...) tuples), and what a
+    self-calibrating detector learned. `config_hash` stays the detector config's own hash (what earlier records
+    carry). The hashed text is `json.dumps({"config": ..., **keep, "pairs": [[str(pid), s, f], ...]},
+    sort_keys=True)`; the pairs' part is encoded in pieces (as a list, a pair's list and string hold 0.2 KB)."""
+    from lerobot_fork.curation.pairs import PairColumns
+
     keep = {k: summary[k] for k in ("miner", "roles", "calibration", "pairing") if k in summary}
     keep["labels"] = summary.get("labels", {}).get("source")
-    keep["pairs"] = [[str(pid), int(s), int(f)] for pid, s, f in pairs]
-    blob = json.dumps({"config": _config_record(config), **keep}, sort_keys=True, default=str).encode()
-    return hashlib.sha256(blob).hexdigest()[:12]
+    placeholder = "\x00pairs\x00"
+    blob = json.dumps({"config": _config_record(config), **keep, "pairs": placeholder}, sort_keys=True, default=str)
+    head, tail = blob.split(json.dumps(placeholder))
+    digest = hashlib.sha256(f"{head}[".encode())
+    pairs = pairs if isinstance(pairs, PairColumns) else PairColumns.of((p[0], p[1], p[2], None) for p in pairs)
+    for a in range(0, len(pairs), 10_000):
+        part = pairs[a:a + 10_000]
+        text = ", ".join(json.dumps([str(pid), s, f])
+                         for pid, s, f in zip(part.pair_id.tolist(), part.success.tolist(), part.failure.tolist()))
+        digest.update(f"{', ' if a else ''}{text}".encode())
+    digest.update(f"]{tail}".encode())
+    return digest.hexdigest()[:12]
 
 
 def _summary(table, ep_pairs, skipped, miner, config, repo_id, root) -> dict:

@@ -3,6 +3,7 @@ one-to-one assignment, or `nearest`: each failure with its nearest success), wit
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -12,9 +13,50 @@ from lerobot_fork.curation.records import EpisodeRecords
 from lerobot_fork.errors import ForkError
 
 
+class PairColumns(Sequence):
+    """Pairs as columns: pair_id, success and failure episode [P] int64, initial-state distance [P] float64 (NaN:
+    none, stored pair ids). Item k is the tuple (pair_id, success, failure, distance or None) of Python values;
+    an index array or a slice gives the PairColumns of those pairs. (A tuple a pair costs about 0.2 KB.)"""
+
+    __slots__ = ("distance", "failure", "pair_id", "success")
+
+    def __init__(self, pair_id, success, failure, distance=None):
+        self.pair_id, self.success, self.failure = (np.asarray(v, np.int64).reshape(-1)
+                                                    for v in (pair_id, success, failure))
+        self.distance = np.full(len(self.pair_id), np.nan) if distance is None else \
+            np.asarray(distance, np.float64).reshape(-1)
+
+    @classmethod
+    def of(cls, pairs) -> PairColumns:
+        """`pairs` itself, or the columns of [(pair_id, success, failure, distance or None)]."""
+        if isinstance(pairs, cls):
+            return pairs
+        pairs = list(pairs)
+        return cls([p[0] for p in pairs], [p[1] for p in pairs], [p[2] for p in pairs],
+                   [np.nan if p[3] is None else p[3] for p in pairs])
+
+    def __len__(self) -> int:
+        return len(self.pair_id)
+
+    def __getitem__(self, k):
+        if isinstance(k, (slice, np.ndarray, list)):
+            return PairColumns(self.pair_id[k], self.success[k], self.failure[k], self.distance[k])
+        d = float(self.distance[k])
+        return int(self.pair_id[k]), int(self.success[k]), int(self.failure[k]), None if np.isnan(d) else d
+
+    def __iter__(self):
+        d = [None if np.isnan(v) else v for v in self.distance.tolist()]
+        return iter(zip(self.pair_id.tolist(), self.success.tolist(), self.failure.tolist(), d))
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, Sequence) and list(self) == list(other)
+
+    __hash__ = None
+
+
 @dataclass(frozen=True)
 class EpisodePairs:
-    pairs: list  # [(pair_id, success episode, failure episode, init distance or None)]
+    pairs: PairColumns  # iterates as [(pair_id, success episode, failure episode, init distance or None)]
     unpaired: list  # [(episode, role, reason)]
     source: str  # "stored pair ids" | "initial states" | "nearest initial state"
     skipped: list = field(default_factory=list)  # [(pair_id, reason)] pairs the miner could not use
@@ -22,10 +64,10 @@ class EpisodePairs:
     threshold: str | None = None  # where it came from: "given" | "auto: ..."
 
     def as_report(self) -> dict:
-        d = [p[3] for p in self.pairs if p[3] is not None]
+        d = self.pairs.distance[~np.isnan(self.pairs.distance)]
         return {"source": self.source, "pairs": len(self.pairs), "unpaired": len(self.unpaired),
                 "max_distance": self.max_distance, "threshold": self.threshold,
-                "largest_distance": max(d) if d else None}
+                "largest_distance": float(d.max()) if len(d) else None}
 
 
 PAIRINGS = ("auto", "ids", "initial", "nearest")
@@ -67,13 +109,13 @@ def pair_episodes(records, *, file=None, max_distance: float | None = None, mode
         threshold = "given"
     build = build_nearest_manifest if mode == "nearest" else build_pair_manifest
     manifest = build(s_init, f_init, episode[success].tolist(), episode[~success].tolist(), max_distance=max_distance)
-    pairs = [(p.pair_id, p.success, p.failure, p.distance) for p in manifest.pairs]
+    pairs = PairColumns.of((p.pair_id, p.success, p.failure, p.distance) for p in manifest.pairs)
     source = "nearest initial state" if mode == "nearest" else "initial states"
     return EpisodePairs(pairs, list(manifest.unpaired), source, max_distance=float(max_distance), threshold=threshold)
 
 
-def _stored_pairs(records: EpisodeRecords, file) -> list:
-    """[(pair id, success, failure, None)] in pair-id order; a pair id held by anything but one success and one
+def _stored_pairs(records: EpisodeRecords, file) -> PairColumns:
+    """(pair id, success, failure, None) in pair-id order; a pair id held by anything but one success and one
     failure is an error naming its episodes."""
     order = np.argsort(records.pair_id, kind="stable")  # episodes of one pair id in episode order
     pid, episode, success = records.pair_id[order], records.episode[order], records.success[order]
@@ -89,4 +131,4 @@ def _stored_pairs(records: EpisodeRecords, file) -> list:
     first, second = episode[start], episode[start + 1]
     first_wins = success[start]
     succ, fail = np.where(first_wins, first, second), np.where(first_wins, second, first)
-    return list(zip(ids.tolist(), succ.tolist(), fail.tolist(), [None] * len(ids)))
+    return PairColumns(ids, succ, fail)

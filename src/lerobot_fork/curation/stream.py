@@ -7,9 +7,11 @@ Three passes over the source, each reading one episode's rows at a time (`datase
             discrete-column inference; then the successes the `auto` detector calibrates on (at most
             `CALIBRATION_SUCCESSES`, spread evenly over the successes) are read again
     mine    the usable pairs in batches of `MINE_BATCH` with one calibration; per pair only the fork's scalars
-            are kept (`ForkSummary`), and the full signals of the first `REPORT_PAIRS` pairs for the report
+            are kept (a `ForkTable` row), and the full signals of the first `REPORT_PAIRS` pairs for the report
     write   each curated episode's kept frames, read and handed to the writer one at a time
-What grows with the dataset is per-episode bookkeeping: the truncation table, the labels, the first frames.
+What grows with the dataset is bookkeeping, as arrays: per episode the truncation table, the labels, the first
+frames (let go once paired); per pair the pairs (`pairs.PairColumns`), the forks' scalars (`ForkTable`) and
+the rule's pairs (`FailureForks`).
 """
 
 from __future__ import annotations
@@ -20,7 +22,6 @@ from pathlib import Path
 
 import numpy as np
 
-from lerobot_fork.core.forks import ForkSummary
 from lerobot_fork.errors import ForkError
 
 CALIBRATION_SUCCESSES = 1000  # the null of `auto`: this many successes at most (it compares each with its nearest)
@@ -267,52 +268,64 @@ def calibration_episodes(labels, lengths, miner, limit: int | None = None) -> li
 
 
 def _mine_job(inputs: EpisodeInputs, item):
-    """Mine one batch of pairs: (calibration, [(pair_id, ForkSummary)], {pair_id: PairFork} of `report_ids`).
+    """Mine one batch of pairs (PairColumns): (calibration, their ForkTable, {pair_id: PairFork} of `report_ids`).
     The action roles travel with the item (the scan may have inferred the discrete columns after the workers
     were started)."""
     from lerobot_fork.core.detectors import mine
+    from lerobot_fork.core.forks import ForkTable
 
     part, miner, successes, calibration, report_ids, (continuous, discrete) = item
     pairs = [(*inputs(s), *inputs(f)) for _, s, f, _ in part]
-    found = mine(pairs, miner, [pid for pid, *_ in part], continuous_actions=continuous,
+    found = mine(pairs, miner, part.pair_id.tolist(), continuous_actions=continuous,
                  discrete_actions=discrete, successes=successes, calibration=calibration)
-    summaries = [(pid, ForkSummary.of(found[k])) for k, (pid, *_) in enumerate(part)]
-    report = {pid: found[k].copy() for k, (pid, *_) in enumerate(part) if pid in report_ids}
-    return found.calibration, summaries, report
+    report = {pid: found[k].copy() for k, pid in enumerate(part.pair_id.tolist()) if pid in report_ids}
+    return found.calibration, ForkTable.of(found), report
 
 
 def mine_in_batches(usable, inputs: EpisodeInputs, miner, successes, *, batch: int | None = None,
                     report_pairs: int | None = None, progress: bool = True, engine=None, factory=None, roles=None):
-    """Mine `usable` [(pair_id, success ep, failure ep, distance)] in batches with one calibration, learnt here
-    first from `successes` [(obs, act)] when the detector calibrates, then every batch on `engine` (None: here
-    too). Returns ({pair_id: ForkSummary}, {pair_id: PairFork} of the first `report_pairs` pairs, the calibration
-    or None). The action roles are `roles`' (None: `inputs.roles`)."""
+    """Mine `usable` (PairColumns, or [(pair_id, success ep, failure ep, distance)]) in batches with one
+    calibration, learnt here first from `successes` [(obs, act)] when the detector calibrates, then every batch
+    on `engine` (None: here too). Returns (the ForkTable of the pairs, row k usable's k-th pair; {pair_id:
+    PairFork} of the first `report_pairs` pairs; the calibration or None). The action roles are `roles'` (None:
+    `inputs.roles`)."""
     from tqdm import tqdm
 
     from lerobot_fork.core.detectors import calibration_of
+    from lerobot_fork.core.forks import ForkTable
     from lerobot_fork.curation.engines import LocalEngine
+    from lerobot_fork.curation.pairs import PairColumns
 
+    usable = PairColumns.of(usable)
     batch = MINE_BATCH if batch is None else batch
     report_pairs = REPORT_PAIRS if report_pairs is None else report_pairs
-    report_ids = {pid for pid, *_ in usable[:report_pairs]}
+    report_ids = set(usable.pair_id[:report_pairs].tolist())
     # Pairs grouped by the (unordered) pair of data files holding their two episodes, so that each group is read
     # with two files open; a log whose pairs lie in different files then reopens about files**2 / 2 of them.
-    where = getattr(getattr(inputs, "reader", None), "file_of", None)
-    order = sorted(usable, key=lambda p: (*sorted((where(p[1]), where(p[2]))), p[0])) if where else list(usable)
-    parts = [order[a:a + batch] for a in range(0, len(order), batch)]
+    rank = getattr(getattr(inputs, "reader", None), "file_rank", None)
+    if rank is not None:
+        a, b = rank(usable.success), rank(usable.failure)
+        order = np.lexsort((usable.pair_id, np.maximum(a, b), np.minimum(a, b)))
+    else:
+        order = np.arange(len(usable))
+    parts = [usable[order[a:a + batch]] for a in range(0, len(order), batch)]
     roles = inputs.roles if roles is None else roles
     actions = (roles.continuous_action_columns, roles.discrete_action_columns)
     calibration = calibration_of(miner, successes, *actions)
-    forks, report = {}, {}
+    found, report = [], {}
     engine, factory = (LocalEngine(), lambda: inputs) if engine is None else (engine, factory)
-    items = [(part, miner, None, calibration, report_ids & {pid for pid, *_ in part}, actions) for part in parts]
+    items = [(part, miner, None, calibration, report_ids & set(part.pair_id.tolist()), actions) for part in parts]
     with tqdm(total=len(usable), desc="mine", unit="pair", disable=not progress) as bar:
-        for (_, summaries, found), part in zip(engine.imap(factory, _mine_job, items, desc="mine"), parts):
-            forks.update(summaries)
-            report.update(found)
+        for (_, table, forks), part in zip(engine.imap(factory, _mine_job, items, desc="mine"), parts):
+            found.append(table)
+            report.update(forks)
             bar.update(len(part))
-    forks = {pid: forks[pid] for pid, *_ in usable}  # in the pairs' order, whatever the mining order was
-    report = {pid: report[pid] for pid, *_ in usable if pid in report}
+    forks = ForkTable.concat(found)
+    rows = forks.rows(usable.pair_id)
+    if (rows < 0).any():
+        raise ForkError(f"pair {int(usable.pair_id[np.argmax(rows < 0)])} was not mined")
+    forks = forks.take(rows)  # in the pairs' order, whatever the mining order was
+    report = {pid: report[pid] for pid in usable.pair_id.tolist() if pid in report}
     return forks, report, calibration
 
 

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from lerobot_fork.curation.pairs import PairColumns
 from lerobot_fork.curation.records import TRUTH_KEYS
 
 COLUMNS = ["episode_index", "pair_id", "role", "split", "length", "tau_s", "tau_f", "fork_time", "keep_len",
@@ -21,15 +22,15 @@ def keep_plan(records, lengths, pairs, mined, curation, held_out, rule) -> tuple
     """(split [E] object, keep [E] int64, multiplicity [E] int64) of every source episode 0..E-1 (`records`, an
     EpisodeRecords, in episode order). pairs: [(pid, s, f, dist)]; mined: pair ids of train pairs with a fork;
     curation: the rule's Curation of the mined pairs (None when there are none); held_out: pair ids left out of
-    this split. Unpaired episodes and pairs the miner skipped: successes stay whole, failures are kept whole only
-    by bc_all."""
+    this split (pair ids: arrays, sets or other iterables). Unpaired episodes and pairs the miner skipped: successes
+    stay whole, failures are kept whole only by bc_all."""
     n = len(records)
     lengths = np.asarray(lengths, np.int64)[:n]
     pid, s, f = _pair_columns(pairs)
     ends = np.concatenate([s, f])
     count = np.bincount(ends, minlength=n)  # [E] pairs of each episode
-    in_mined = np.tile(np.isin(pid, list(mined)), 2).astype(np.int64)
-    in_held = np.tile(np.isin(pid, list(held_out)), 2).astype(np.int64)
+    in_mined = np.tile(np.isin(pid, _id_array(mined)), 2).astype(np.int64)
+    in_held = np.tile(np.isin(pid, _id_array(held_out)), 2).astype(np.int64)
     n_mined = np.bincount(ends, weights=in_mined, minlength=n)
     n_held = np.bincount(ends, weights=in_held, minlength=n)
     held, train = (count > 0) & (n_held == count), (count > 0) & (n_held < count) & (n_mined > 0)
@@ -50,10 +51,14 @@ def keep_plan(records, lengths, pairs, mined, curation, held_out, rule) -> tuple
 
 def truncation_table(records, lengths, pairs, forks, curation, held_out, skipped, *, rule, config_hash):
     """The truncation table (COLUMNS, then skip_reason where a pair was skipped and pair_ids where a success is in
-    several pairs), one row per source episode 0..E-1 in order (see keep_plan); forks: {pid: ForkSummary} of the
-    mined train pairs; skipped: {pid: reason}. Built as columns: a dict per row costs 0.5 KB an episode."""
+    several pairs), one row per source episode 0..E-1 in order (see keep_plan); forks: the ForkTable (or
+    {pid: ForkSummary}) of the mined train pairs; skipped: {pid: reason}. Built as columns: a dict per row costs
+    0.5 KB an episode."""
+    from lerobot_fork.core.forks import ForkTable
+
     n = len(records)
-    split, keep, mult = keep_plan(records, lengths, pairs, set(forks), curation, held_out, rule)
+    forks = ForkTable.of(forks)
+    split, keep, mult = keep_plan(records, lengths, pairs, forks.pair_id, curation, held_out, rule)
     pid, s, f = _pair_columns(pairs)
     n_pairs = len(pid)
     first = np.full(n, -1, np.int64)  # [E] the episode's first pair (a success in several pairs: its first one)
@@ -63,14 +68,15 @@ def truncation_table(records, lengths, pairs, forks, curation, held_out, skipped
     paired = first >= 0
     at = np.where(paired, first, n_pairs)  # per-pair columns below have a last row for the unpaired
     pid = np.append(pid, 0)
-    dist = np.array([np.nan if p[3] is None else float(p[3]) for p in pairs] + [np.nan], np.float64)
+    dist = np.append(PairColumns.of(pairs).distance, np.nan)
     has_fork, fallback = np.zeros(n_pairs + 1, bool), np.zeros(n_pairs + 1, bool)
     fork_values = np.ones((n_pairs + 1, 5), np.float64)  # tau_s, tau_f, tf, score_max, score_median
-    for k, pair_id in enumerate(pid[:n_pairs].tolist()):
-        fork = forks.get(pair_id)
-        if fork is not None:
-            has_fork[k], fallback[k] = True, bool(fork.fallback)
-            fork_values[k] = fork.tau_s, fork.tau_f, fork.tf, fork.score_max, fork.score_median
+    row = forks.rows(pid[:n_pairs])  # [P] the pair's row in forks, -1: not mined
+    mined_pairs = np.flatnonzero(row >= 0)
+    row = row[mined_pairs]
+    has_fork[mined_pairs], fallback[mined_pairs] = True, forks.fallback[row]
+    fork_values[mined_pairs] = np.stack([forks.tau_s[row], forks.tau_f[row], forks.tf[row], forks.score_max[row],
+                                         forks.score_median[row]], axis=1)
     mined = paired & has_fork[at]
     values = fork_values[at]
     role = _labels(np.where(~paired, 0, np.where(records.success, 1, 2)), ("unpaired", "success", "failure"))
@@ -105,11 +111,16 @@ def truncation_table(records, lengths, pairs, forks, curation, held_out, skipped
 
 
 def _pair_columns(pairs) -> tuple:
-    """(pair id [P], success [P], failure [P]) int64 of [(pid, s, f, dist)]."""
-    if not len(pairs):
-        return (np.zeros(0, np.int64),) * 3
-    pid, s, f = (np.array([p[k] for p in pairs], np.int64) for k in range(3))
-    return pid, s, f
+    """(pair id [P], success [P], failure [P]) int64 of PairColumns or [(pid, s, f, dist)]."""
+    pairs = PairColumns.of(pairs)
+    return pairs.pair_id, pairs.success, pairs.failure
+
+
+def _id_array(ids) -> np.ndarray:
+    """[n] int64 of pair ids given as an array, a set or another iterable."""
+    if isinstance(ids, np.ndarray):
+        return ids.astype(np.int64, copy=False)
+    return np.fromiter(ids, np.int64)
 
 
 def _labels(codes: np.ndarray, names: tuple) -> np.ndarray:

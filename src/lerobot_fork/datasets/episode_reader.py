@@ -39,6 +39,7 @@ class EpisodeReader:
         self._chunk, self._file_index = chunk, file  # [E] each (a tuple an episode costs 70 B)
         self._file_start: dict = {}  # (chunk, file) -> global index of its first row
         keys, inverse = np.unique(np.stack([chunk, file], axis=1), axis=0, return_inverse=True)
+        self._rank = inverse.reshape(-1).astype(np.int64)  # [E] the file's place in (chunk, file) order
         starts = np.full(len(keys), np.iinfo(np.int64).max, np.int64)
         np.minimum.at(starts, inverse.reshape(-1), self._from)
         for (c, f), start in zip(keys.tolist(), starts.tolist()):
@@ -57,6 +58,10 @@ class EpisodeReader:
     def file_of(self, ep: int) -> tuple[int, int]:
         """(chunk, file) of the data file holding episode `ep`."""
         return int(self._chunk[ep]), int(self._file_index[ep])
+
+    def file_rank(self, episodes) -> np.ndarray:
+        """[n] int64 rank of the data file holding each of `episodes` in (chunk, file) order."""
+        return self._rank[np.asarray(episodes, np.int64)]
 
     def path(self, ep: int) -> Path:
         chunk, file = self.file_of(ep)
