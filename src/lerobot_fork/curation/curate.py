@@ -27,6 +27,7 @@ from lerobot_fork import __version__
 from lerobot_fork.core import FailureForks, MinerConfig, apply_rule, get_preset
 from lerobot_fork.core.config import DEFAULT_PRESET
 from lerobot_fork.curation import stream
+from lerobot_fork.curation.memory import release_freed_memory
 from lerobot_fork.curation.pairs import pair_episodes
 from lerobot_fork.curation.records import EpisodeRecords
 from lerobot_fork.curation.truncation import (
@@ -122,6 +123,7 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
     # they end with the block
     with make_engine(engine, ray_address, workers) as runner:
         dataset = open_source_metadata(repo_id, root, progress=progress)  # metadata; frames one episode at a time
+        release_freed_memory()  # the footers' parse (hundreds of MB for a full meta/episodes file)
         root, output_root = Path(dataset.root), Path(output_root)
         if output_root.resolve() == root.resolve() or output_root.resolve().is_relative_to(root.resolve()):
             raise ForkError("the output must not be the input dataset or lie inside it", file=output_root)
@@ -163,6 +165,7 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
         labels = labels or episode_labels(dataset, **label_args, flags=scan.flags)
         calibrate_on = stream.calibration_episodes(labels, lengths, miner)
         records = EpisodeRecords.of_labels(labels, scan.first_states, sidecar)
+        release_freed_memory()  # the scan's parts
         if sidecar is not None:
             _check_ground_truth(records, lengths, root / SIDECAR_PATH)
         warnings += scan.warnings
@@ -192,6 +195,7 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
                                                                   progress=progress, engine=runner, factory=factory,
                                                                   roles=roles)  # forks: a ForkTable, usable's rows
         del successes  # up to CALIBRATION_SUCCESSES episodes' arrays (30 MB at Can size): the calibration is learnt
+        release_freed_memory()  # the batches' signals and the data files' footers
 
         in_train = np.ones(len(usable), bool)
         if config.train_pairs is not None:
@@ -228,6 +232,7 @@ def curate(repo_id: str, root: Path | None, output_repo_id: str, output_root: Pa
         if sidecar is None:
             records = None
         del labels, ep_pairs, pairs, usable, forks, train, train_forks, rule_pairs, curation, held_out
+        release_freed_memory()
 
         def frames():
             for ep, keep, _ in plan:

@@ -64,6 +64,7 @@ class SourceSpec:
     latent: object = None
 
     def __call__(self) -> EpisodeInputs:
+        from lerobot_fork.curation.memory import release_freed_memory
         from lerobot_fork.datasets.source import open_source_metadata
 
         latent = None
@@ -71,8 +72,9 @@ class SourceSpec:
             import ray
 
             latent = ray.get(self.latent)
-        return EpisodeInputs(open_source_metadata(self.repo_id, self.root, progress=False), self.roles, self.config,
-                             latent)
+        dataset = open_source_metadata(self.repo_id, self.root, progress=False)
+        release_freed_memory()  # each worker parses the metadata footers too
+        return EpisodeInputs(dataset, self.roles, self.config, latent)
 
     def key(self) -> tuple:
         """What tells two specs apart (an object reference compares by its id)."""
