@@ -234,7 +234,8 @@ def table(records: list[dict], name: str = "benchmarks/results/bench_scale.jsonl
              ("Per machine and (pairs, engine, code revision): the median wall time of its runs and their range "
               "(a run varies by 10-20 % from the next on these machines), and the latest run's memory; ratios "
               "between medians of one machine (one boot: these shared machines differ in speed) and one code "
-              "revision only. peak MB: the resident memory of the run's whole process tree (Ray's processes "
+              "revision only; a ratio marked * compares the latest run with the other engine's run in the same "
+              "command (adjacent in time: a machine's speed can change within an hour). peak MB: the resident memory of the run's whole process tree (Ray's processes "
               "included), sampled every 0.2 s. load before: the 1-minute load average when the run started "
               "(the latest run's); above about 0.5 something else was running or had just stopped.")]
     for boot, group in machines.items():
@@ -255,14 +256,14 @@ def _machine_table(records: list[dict]) -> list[str]:
         runs.setdefault(key, []).append(r["wall_s"])
         latest[key] = r
     wall = {key: statistics.median(values) for key, values in runs.items()}
+    command = {(r["pairs"], r["engine"], _revision(r["code_revision"]), r.get("date")): r["wall_s"] for r in records}
     lines = ["| pairs | engine | frames in | runs | wall s (median) | range s | peak MB | peak in | vs local | vs copy "
              "| load before | code |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for key, r in sorted(latest.items(), key=lambda kv: (kv[0][0], kv[0][1], kv[1].get("date", ""))):
         pairs, engine, rev = key
-        local, copy = wall.get((pairs, "local", rev)), wall.get((pairs, "copy", rev))
-        vs_local = f"{local / wall[key]:.2f}x" if local and engine != "local" else ""
-        vs_copy = f"{wall[key] / copy:.2f}" if copy and engine != "copy" else ""
+        vs_local = _ratio(command, wall, key, r, "local", inverse=True) if engine != "local" else ""
+        vs_copy = _ratio(command, wall, key, r, "copy") if engine != "copy" else ""
         spread = f"{min(runs[key]):.1f}-{max(runs[key]):.1f}" if len(runs[key]) > 1 else ""
         lines.append(f"| {pairs} | {engine} | {r['frames_in']} | {len(runs[key])} | {wall[key]:.1f} | {spread} | "
                      f"{r['peak_mb']:.0f} | {_peak_in(r)} | {vs_local} | {vs_copy} | {r.get('load_before', '')} | "
@@ -281,6 +282,17 @@ def _machine_table(records: list[dict]) -> list[str]:
                   "| engine | code | pairs | peak MB per 1k pairs | wall per pair, large / small |",
                   "|---|---|---|---|---|", *slopes]
     return lines
+
+
+def _ratio(command: dict, wall: dict, key: tuple, record: dict, other: str, inverse: bool = False) -> str:
+    """This row against engine `other` at the same pairs and revision: the latest run against the `other` run
+    of the same command (one invocation: adjacent in time; "*"), else the two medians."""
+    pairs, _, rev = key
+    same = command.get((pairs, other, rev, record.get("date")))
+    mine, theirs = (record["wall_s"], same) if same else (wall[key], wall.get((pairs, other, rev)))
+    if not theirs:
+        return ""
+    return (f"{theirs / mine:.2f}x" if inverse else f"{mine / theirs:.2f}") + ("*" if same else "")
 
 
 def _peak_in(record: dict) -> str:
