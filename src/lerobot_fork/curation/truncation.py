@@ -20,13 +20,14 @@ TABLE_NAME = "lerobot_fork_truncation"
 
 def keep_plan(records, lengths, pairs, mined, curation, held_out, rule) -> tuple:
     """(split [E] object, keep [E] int64, multiplicity [E] int64) of every source episode 0..E-1 (`records`, an
-    EpisodeRecords, in episode order). pairs: [(pid, s, f, dist)]; mined: pair ids of train pairs with a fork;
+    EpisodeRecords, in episode order). pairs: PairColumns or [(pid, s, f, dist)]; mined: pair ids of train pairs with a fork;
     curation: the rule's Curation of the mined pairs (None when there are none); held_out: pair ids left out of
     this split (pair ids: arrays, sets or other iterables). Unpaired episodes and pairs the miner skipped: successes
     stay whole, failures are kept whole only by bc_all."""
     n = len(records)
     lengths = np.asarray(lengths, np.int64)[:n]
-    pid, s, f = _pair_columns(pairs)
+    pairs = PairColumns.of(pairs)
+    pid, s, f = pairs.pair_id, pairs.success, pairs.failure
     ends = np.concatenate([s, f])
     count = np.bincount(ends, minlength=n)  # [E] pairs of each episode
     in_mined = np.tile(np.isin(pid, _id_array(mined)), 2).astype(np.int64)
@@ -57,9 +58,9 @@ def truncation_table(records, lengths, pairs, forks, curation, held_out, skipped
     from lerobot_fork.core.forks import ForkTable
 
     n = len(records)
-    forks = ForkTable.of(forks)
+    forks, pairs = ForkTable.of(forks), PairColumns.of(pairs)
     split, keep, mult = keep_plan(records, lengths, pairs, forks.pair_id, curation, held_out, rule)
-    pid, s, f = _pair_columns(pairs)
+    pid, s, f = pairs.pair_id, pairs.success, pairs.failure
     n_pairs = len(pid)
     first = np.full(n, -1, np.int64)  # [E] the episode's first pair (a success in several pairs: its first one)
     for ends in (f, s):
@@ -68,7 +69,7 @@ def truncation_table(records, lengths, pairs, forks, curation, held_out, skipped
     paired = first >= 0
     at = np.where(paired, first, n_pairs)  # per-pair columns below have a last row for the unpaired
     pid = np.append(pid, 0)
-    dist = np.append(PairColumns.of(pairs).distance, np.nan)
+    dist = np.append(pairs.distance, np.nan)
     has_fork, fallback = np.zeros(n_pairs + 1, bool), np.zeros(n_pairs + 1, bool)
     fork_values = np.ones((n_pairs + 1, 5), np.float64)  # tau_s, tau_f, tf, score_max, score_median
     row = forks.rows(pid[:n_pairs])  # [P] the pair's row in forks, -1: not mined
@@ -108,12 +109,6 @@ def truncation_table(records, lengths, pairs, forks, curation, held_out, skipped
         if "skip_reason" in extra and not skip[0]:  # a frame of row dicts orders its columns as they first appear
             extra = {"pair_ids": extra["pair_ids"], "skip_reason": extra["skip_reason"]}
     return pd.DataFrame({**columns, **extra})
-
-
-def _pair_columns(pairs) -> tuple:
-    """(pair id [P], success [P], failure [P]) int64 of PairColumns or [(pid, s, f, dist)]."""
-    pairs = PairColumns.of(pairs)
-    return pairs.pair_id, pairs.success, pairs.failure
 
 
 def _id_array(ids) -> np.ndarray:
