@@ -65,7 +65,10 @@ def results_md(folder: Path) -> str:
         "Per split seed:\n\n" + _table(metrics[metrics.split_seed.astype(str) != "all"], COLUMNS),
         "Calibrations: rollouts, a constant threshold, conformal on the successful calibration rollouts of the "
         "split's policies; rollouts-band, a time-varying one on the same rollouts (failure_prediction.band); demos, "
-        "the library's own, on held-out successful demonstrations. Constant thresholds:\n\n"
+        "the library's own, on held-out successful demonstrations. not-lifted (privileged) is a reference, not a "
+        "detector: it reads the can's true height (the score is the elapsed steps until the can is first lifted, "
+        "`monitor_eval.not_lifted_trace`), calibrated like the others, so it shows how early a failure can be called "
+        "by waiting for the lift when some successes lift late. Constant thresholds:\n\n"
         + _table(thr, ["split_seed", "detector", "calibration", "calibration_successes", "threshold", "note"]),
         "Rollouts per policy:\n\n" + _table(pol, ["split_seed", "method", "set", "rollouts", "success"]),
         "What the failed rollouts did with the can (all rollouts, fraction of the policy's failures; "

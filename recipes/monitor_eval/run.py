@@ -26,13 +26,14 @@ def main(argv=None) -> int:
     ap.add_argument("--test-seeds", type=int, nargs=2, default=[200_000, 50], metavar=("FIRST", "COUNT"))
     ap.add_argument("--calibration-seeds", type=int, nargs=2, default=[300_000, 25], metavar=("FIRST", "COUNT"))
     ap.add_argument("--alpha", type=float, default=0.05)
+    ap.add_argument("--step-cap", type=float, default=2.0, help="the fork monitor's cap on a step's divergence")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--horizon", type=int, default=400)
     a = ap.parse_args(argv)
     cfg = MonitorEvalConfig(sweep=a.sweep, repo_id=a.repo_id, root=a.root, out=a.out, train_pairs=a.train_pairs,
                             split_seeds=tuple(a.split_seeds), methods=tuple(a.methods),
                             test_seeds=tuple(a.test_seeds), calibration_seeds=tuple(a.calibration_seeds),
-                            alpha=a.alpha, workers=a.workers, horizon=a.horizon)
+                            alpha=a.alpha, step_cap=a.step_cap, workers=a.workers, horizon=a.horizon)
     out = run_eval(cfg)
     print(f"records in {out}; tables and plots: python recipes/monitor_eval/report.py {out}")
     return 0

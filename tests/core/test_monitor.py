@@ -2,6 +2,7 @@
 held-out successes, a planted divergence alarms soon after the fork, a replayed library episode never does."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -96,3 +97,40 @@ def test_conformal_rank_and_too_few_attempts():
         conformal_threshold(np.arange(10.0), 0.05)
     with pytest.raises(ForkError, match="neighbours"):
         MonitorConfig(neighbours=0)
+
+
+def test_step_cap_bounds_each_steps_rise_and_inf_is_the_plain_cusum(task):
+    obs, act, _ = task["failures"][0]
+    capped = episode_scores(task["library"], obs, act)  # the default cap, 2
+    e = capped["e"]
+    assert e.max() > 3.0  # the planted failure strays far beyond the null after its fork
+    assert np.all(np.diff(capped["score"]) <= 1.0 + 1e-12) and capped["score"][0] <= 1.0
+    uncapped = episode_scores(replace(task["library"], config=MonitorConfig(step_cap=math.inf)), obs, act)
+    np.testing.assert_array_equal(uncapped["e"], e)  # the cap changes the score, not the divergence
+    s, plain = 0.0, []
+    for v in e:
+        s = max(0.0, s + v - 1.0)
+        plain.append(s)
+    np.testing.assert_allclose(uncapped["score"], plain, rtol=1e-12)
+    s, bounded = 0.0, []
+    for v in e:
+        s = max(0.0, s + min(v, 2.0) - 1.0)
+        bounded.append(s)
+    np.testing.assert_allclose(capped["score"], bounded, rtol=1e-12)
+    with pytest.raises(ForkError, match="step_cap"):
+        MonitorConfig(step_cap=1.0)
+
+
+def test_a_saved_library_keeps_its_cap_and_one_saved_before_the_cap_loads_uncapped(task, tmp_path):
+    import json
+
+    from lerobot_fork.monitor.library_io import load_library, save_library
+
+    lib = calibrate_threshold(replace(task["library"], config=MonitorConfig(step_cap=3.0)), task["calibration"],
+                              alpha=0.1)
+    save_library(lib, tmp_path / "lib")
+    assert load_library(tmp_path / "lib").config.step_cap == 3.0
+    meta = json.loads((tmp_path / "lib" / "library.json").read_text())
+    del meta["config"]["step_cap"]
+    (tmp_path / "lib" / "library.json").write_text(json.dumps(meta))
+    assert load_library(tmp_path / "lib").config.step_cap == math.inf

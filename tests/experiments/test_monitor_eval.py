@@ -9,10 +9,12 @@ import pytest
 from lerobot_fork.data import CAN_PAIRED_SAMPLE
 from lerobot_fork.experiments.monitor_eval import (
     DETECTORS,
+    PRIVILEGED,
     MonitorEvalConfig,
     failure_event,
     load_records,
     metrics_frame,
+    not_lifted_trace,
     run_eval,
 )
 
@@ -56,7 +58,7 @@ def test_the_protocol_records_every_detector_on_the_same_rollouts_and_reports_fr
     assert not np.array_equal(a["10/action"], b["10/action"])
 
     metrics = metrics_frame(episodes, traces, record)
-    assert set(metrics.detector) == set(DETECTORS)
+    assert set(metrics.detector) == {*DETECTORS, PRIVILEGED}
     demos = metrics[metrics.calibration == "demos"]
     assert len(demos) == 1 and demos.detector.iloc[0] == "fork-monitor"
     assert np.isfinite(record["libraries"]["0"]["threshold"])
@@ -80,6 +82,14 @@ def test_the_protocol_records_every_detector_on_the_same_rollouts_and_reports_fr
     assert subprocess.run([*report, "--check"], capture_output=True).returncode == 1
     with pytest.raises(Exception, match="another config"):
         run_eval(MonitorEvalConfig(**{**cfg.__dict__, "alpha": 0.3}), log=lambda *_: None)
+
+
+def test_the_privileged_reference_counts_steps_until_the_can_is_first_lifted():
+    from lerobot_fork.experiments.failure_modes import LIFT
+
+    z = 0.8 + np.array([0.0, 0.0, 0.01, LIFT + 0.001, 0.0, 0.0])  # before step 0 .. after step 4
+    np.testing.assert_array_equal(not_lifted_trace(z), [1, 2, 3, 0, 0])  # lifted as seen before step 3
+    np.testing.assert_array_equal(not_lifted_trace(np.full(5, 0.8)), [1, 2, 3, 4])  # never lifted: length
 
 
 def test_failure_event_is_the_first_step_with_the_can_below_the_bins():

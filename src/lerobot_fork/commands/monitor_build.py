@@ -19,6 +19,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, required=True, help="library folder (refused if it exists)")
     p.add_argument("--neighbours", type=int, default=5, help="references followed per attempt")
     p.add_argument("--alpha", type=float, default=0.05, help="false-alarm rate of the threshold")
+    p.add_argument("--step-cap", type=float, default=2.0,
+                   help="cap on each step's divergence before the CUSUM (inf: uncapped)")
 
 
 def run(args) -> int:
@@ -26,7 +28,8 @@ def run(args) -> int:
     from lerobot_fork.monitor.library_io import library_from_dataset, save_library
 
     library, provenance = library_from_dataset(args.repo_id, args.root, args.table,
-                                               MonitorConfig(neighbours=args.neighbours, alpha=args.alpha))
+                                               MonitorConfig(neighbours=args.neighbours, alpha=args.alpha,
+                                                             step_cap=args.step_cap))
     save_library(library, args.out, provenance)
     info = {k: v for k, v in library.threshold_info.items() if k != "calibration_maxima"}
     print(json.dumps({"references": len(library.lengths), "successes": int(library.is_success.sum()), **info}))

@@ -14,7 +14,11 @@ Per attempt (streaming, no look-ahead):
 3. e_k(t): the `auto` divergence of the step's observation and the action about to be taken against reference k
    around j*(t) (direction, size, command, state; each over its null unit; the largest), e(t) = min_k e_k(t):
    the step is as far from the library as from its nearest aligned reference.
-4. Score S(t) = max(0, S(t-1) + e(t) - 1), the one-sided CUSUM `auto` mines with; alarm when S(t) > threshold.
+4. Score S(t) = max(0, S(t-1) + min(e(t), step_cap) - 1), the one-sided CUSUM `auto` mines with, each step's
+   evidence bounded (step_cap 2: S rises by at most 1 a step, as it falls by at most 1): S counts how long the
+   attempt stays beyond the null rather than how far one column strays (a column the demonstrations hold nearly
+   constant, such as the gripper's orientation, is hundreds of its units off in rollouts that still succeed);
+   alarm when S(t) > threshold.
 
 Threshold (`calibrate_threshold`): split conformal on held-out successful attempts: with n of them, the
 ceil((n + 1)(1 - alpha))-th smallest of their max_t S(t); a new successful attempt exchangeable with them then
@@ -39,10 +43,13 @@ class MonitorConfig:
     neighbours: int = 5  # references followed per attempt (nearest initial observations)
     alpha: float = 0.05  # target false-alarm rate on successful attempts (conformal threshold)
     detector: AutoConfig = AutoConfig()  # units, tolerances and action_eps (the `auto` detector's)
+    step_cap: float = 2.0  # e(t) is capped here before the CUSUM (inf: uncapped, libraries before this knob)
 
     def __post_init__(self):
         if self.neighbours < 1 or not 0.0 < self.alpha < 1.0:
             raise ForkError(f"neighbours >= 1 and alpha in (0, 1) required, got {self.neighbours}, {self.alpha}")
+        if not self.step_cap > 1.0:
+            raise ForkError(f"step_cap > 1 required (at most 1 no step could raise the score), got {self.step_cap}")
 
 
 @dataclass(frozen=True)
@@ -146,14 +153,14 @@ def _step(obs, act, lengths, refs, offs, acc, x_t, a_t, t, unit, dir_cols, disc_
 
 @numba.njit(cache=True)
 def _run(obs, act, lengths, refs, offs, acc, xs, as_, t0, s0, unit, dir_cols, disc_cols, span, eps, tol, tol_disc,
-         e_out, s_out, aligned_out):
+         cap, e_out, s_out, aligned_out):
     """Steps t0 .. t0 + len(xs) - 1 of one attempt (the compiled loop behind `episode_scores` and `Monitor`)."""
     s = s0
     aligned = np.zeros(refs.shape[0], np.int64)
     for i in range(xs.shape[0]):
         e = _step(obs, act, lengths, refs, offs, acc, xs[i], as_[i], t0 + i, unit, dir_cols, disc_cols, span, eps,
                   tol, tol_disc, aligned)
-        s = max(0.0, s + e - 1.0)
+        s = max(0.0, s + min(e, cap) - 1.0)
         e_out[i] = e
         s_out[i] = s
         aligned_out[i] = aligned
@@ -197,7 +204,7 @@ class Monitor:
         e, s, al = np.zeros(n), np.zeros(n), np.zeros((n, len(self.refs)), np.int64)
         self.score = _run(lib.obs, lib.act, lib.lengths, self.refs, self.offs, self.acc, x, a, self.t, self.score,
                           lib.calibration.unit, lib.dir_cols, lib.disc_cols, lib.span, det.action_eps, det.tolerance,
-                          det.discrete_tolerance, e, s, al)
+                          det.discrete_tolerance, lib.config.step_cap, e, s, al)
         self.t += n
         return e, s, al
 

@@ -41,11 +41,13 @@ from lerobot_fork.evaluation.failure_prediction import (
     running_mean,
     standardized,
 )
-from lerobot_fork.experiments.failure_modes import CAN_Z
+from lerobot_fork.experiments.failure_modes import CAN_Z, LIFT
 from lerobot_fork.monitor.rnd import RNDConfig
 from lerobot_fork.provenance import code_revision, environment
 
 DETECTORS = ("fork-monitor", "policy-nll", "rnd", "length")
+# A reference, not a detector: it reads the can's true height, which no deployed monitor has (not_lifted_trace).
+PRIVILEGED = "not-lifted (privileged)"
 
 
 @dataclass(frozen=True)
@@ -61,6 +63,7 @@ class MonitorEvalConfig:
     test_seeds: tuple = (200_000, 50)  # (first, count): the same initial states for every policy
     calibration_seeds: tuple = (300_000, 25)
     alpha: float = 0.05
+    step_cap: float = 2.0  # the fork monitor's cap on a step's divergence (core.monitor.MonitorConfig)
     window: int = 10  # running-mean steps of the per-step baselines (0.5 s at 20 Hz; fixed before any rollout)
     horizon: int = 400
     workers: int = 2
@@ -142,8 +145,8 @@ def build_split_library(cfg: MonitorEvalConfig, seed: int):
     lib_dir = Path(cfg.out) / "libraries" / f"s{seed}"
     data = dataset_episodes(cfg.repo_id, cfg.root, table)
     if not lib_dir.is_dir():
-        library, provenance = library_from_dataset(cfg.repo_id, cfg.root, table, MonitorConfig(alpha=cfg.alpha),
-                                                   data=data)
+        library, provenance = library_from_dataset(cfg.repo_id, cfg.root, table,
+                                                   MonitorConfig(alpha=cfg.alpha, step_cap=cfg.step_cap), data=data)
         save_library(library, lib_dir, provenance)
     successes = [o for (o, _), ok in zip(data["references"], data["is_success"], strict=True) if ok]
     return load_library(lib_dir), lib_dir, RNDScorer.fit(successes, cfg.rnd)
@@ -160,6 +163,24 @@ def score_traces(library, obs_keys, rnd, episode: dict, window: int) -> dict[str
             "policy-nll": running_mean(-np.asarray(episode["log_prob"], np.float64), window),
             "rnd": running_mean(rnd.score(x), window),
             "length": elapsed_steps(len(a))}
+
+
+def not_lifted_trace(can_z) -> np.ndarray:
+    """s(t) = t + 1 until the can, as the policy saw it before step t, is first LIFT above its start height; 0
+    from then on. Calibrated like a detector, it shows how early waiting for the lift can call a failure when some
+    successes lift late (can_z [T + 1]: the height before each step and after the last)."""
+    z = np.asarray(can_z, np.float64)[:-1]
+    s = np.arange(1, len(z) + 1, dtype=np.float64)
+    up = np.flatnonzero(z - z[0] >= LIFT)
+    if up.size:
+        s[up[0]:] = 0.0
+    return s
+
+
+def _scored(episodes: pd.DataFrame, traces: dict) -> tuple[tuple, dict]:
+    """(every score reported, traces with the privileged reference's added from the recorded can heights)."""
+    extra = {f"{e}/{PRIVILEGED}": not_lifted_trace(traces[f"{e}/can_z"]) for e in episodes.episode}
+    return (*DETECTORS, PRIVILEGED), {**traces, **extra}
 
 
 def failure_event(episode: dict, env_key: str = "environment_state") -> int | None:
@@ -254,10 +275,11 @@ def thresholds(episodes: pd.DataFrame, traces: dict, record: dict) -> pd.DataFra
     """One row per (split seed, detector, calibration): the alarm threshold, or inf with the reason when the
     calibration set is too small for alpha."""
     alpha = record["config"]["alpha"]
+    scores, traces = _scored(episodes, traces)
     rows = []
     for seed, eps in episodes.groupby("split_seed"):
         cal = eps[(eps.set == "calibration") & eps.success]
-        for det in DETECTORS:
+        for det in scores:
             try:
                 thr, why = calibrated_threshold([traces[f"{e}/{det}"] for e in cal.episode], alpha), ""
             except ForkError as e:
@@ -278,6 +300,7 @@ def metrics_frame(episodes: pd.DataFrame, traces: dict, record: dict) -> pd.Data
     each episode alarmed at its own split's threshold. Calibration "rollouts-band": the time-varying threshold
     of `failure_prediction.band` on the same calibration successes (not for length, which has no spread)."""
     thr = thresholds(episodes, traces, record)
+    scores, traces = _scored(episodes, traces)
     test = episodes[episodes.set == "test"]
     alpha = record["config"]["alpha"]
     scored = {}  # (detector, calibration) -> {split seed: (trace transform, threshold)}
@@ -285,14 +308,14 @@ def metrics_frame(episodes: pd.DataFrame, traces: dict, record: dict) -> pd.Data
         scored.setdefault((row.detector, row.calibration), {})[row.split_seed] = (None, row.threshold)
     for seed, eps in episodes.groupby("split_seed"):
         cal = eps[(eps.set == "calibration") & eps.success].sort_values(["method", "seed"])
-        for det in DETECTORS[:-1]:
+        for det in DETECTORS[:-1]:  # not length or the privileged reference: no spread to learn
             try:
                 b = band([traces[f"{e}/{det}"] for e in cal.episode], alpha)
                 scored.setdefault((det, "rollouts-band"), {})[seed] = (b, b["tau"])
             except ForkError:
                 scored.setdefault((det, "rollouts-band"), {})[seed] = (None, float("inf"))
     rows = []
-    for (det, calib), by_seed in sorted(scored.items(), key=lambda kv: (DETECTORS.index(kv[0][0]), kv[0][1])):
+    for (det, calib), by_seed in sorted(scored.items(), key=lambda kv: (scores.index(kv[0][0]), kv[0][1])):
         groups = [(s, test[test.split_seed == s]) for s in sorted(by_seed)]
         if len(groups) > 1:
             groups.append(("all", test))

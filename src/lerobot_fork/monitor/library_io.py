@@ -10,6 +10,7 @@ through the conformal threshold of `core.monitor.calibrate_threshold`.
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import tempfile
@@ -88,7 +89,7 @@ def save_library(library: Library, out, provenance: dict | None = None) -> Path:
                  span=library.span, obs_scale=cal.obs_scale, act_scale=cal.act_scale, unit=cal.unit)
         meta = {"format": FORMAT, "threshold": library.threshold, "threshold_info": library.threshold_info,
                 "config": {"neighbours": library.config.neighbours, "alpha": library.config.alpha,
-                           "detector": library.config.detector.to_dict()},
+                           "step_cap": library.config.step_cap, "detector": library.config.detector.to_dict()},
                 "calibration": {"height": cal.height, "null_pairs": cal.null_pairs,
                                 "null_alarm_rate": cal.null_alarm_rate},
                 "provenance": provenance or {}}
@@ -125,7 +126,9 @@ def load_library(path) -> Library:
         raise ForkError(f"format {meta.get('format')!r}, expected {FORMAT!r}", file=path / "library.json")
     cfg = meta["config"]
     detector = AutoConfig(**{k: v for k, v in cfg["detector"].items() if k in AutoConfig.__dataclass_fields__})
-    config = MonitorConfig(neighbours=cfg["neighbours"], alpha=cfg["alpha"], detector=detector)
+    # a library saved before step_cap existed scored uncapped: it loads as it was calibrated
+    config = MonitorConfig(neighbours=cfg["neighbours"], alpha=cfg["alpha"], detector=detector,
+                           step_cap=float(cfg.get("step_cap", math.inf)))
     c = meta["calibration"]
     calibration = Calibration(arrays["obs_scale"], arrays["act_scale"], arrays["unit"], c["height"], c["null_pairs"],
                               c["null_alarm_rate"])
