@@ -49,7 +49,7 @@ class MonitorConfig:
         if self.neighbours < 1 or not 0.0 < self.alpha < 1.0:
             raise ForkError(f"neighbours >= 1 and alpha in (0, 1) required, got {self.neighbours}, {self.alpha}")
         if not self.step_cap > 1.0:
-            raise ForkError(f"step_cap > 1 required (at most 1 no step could raise the score), got {self.step_cap}")
+            raise ForkError(f"step_cap > 1 required (at 1 or below no step could raise the score), got {self.step_cap}")
 
 
 @dataclass(frozen=True)
