@@ -24,6 +24,9 @@ run() {  # name family seed modes
 mkdir -p outputs/gen outputs/ds
 run scripted_mixed_s0 scripted 0 $SCRIPTED   # development
 run scripted_toss_s1 scripted 1 toss         # development
+# development since session 19 (seeds 0 and 1 are saturated); the file it read is committed, since another
+# machine's generate gives one that differs in the last digits: tar -xJf scripts/dev/data/scripted_mixed_s7.tar.xz -C outputs/ds
+run scripted_mixed_s7 scripted 7 $SCRIPTED   # development
 run scripted_mixed_s2 scripted 2 $SCRIPTED   # test
 run scripted_mixed_s3 scripted 3 $SCRIPTED   # test
 run operator_mixed_s23 operator 23 $OPERATOR # test (second demonstrator family)

@@ -22,6 +22,7 @@ RESULTS = ROOT / "docs" / "results"
 FILES = {
     "scripted_mixed_s0": ("development (tuned on)", "many"),
     "scripted_toss_s1": ("development (tuned on)", "many"),
+    "scripted_mixed_s7": ("development (new in session 19, nothing tuned on it yet)", "once"),
     "scripted_mixed_s2": ("test", "twice (v1, v2)"),
     "scripted_mixed_s3": ("test", "twice (v1, v2)"),
     "operator_mixed_s23": ("test (second demonstrator family)", "twice (v1, v2)"),
