@@ -35,45 +35,61 @@ def _cfg(folder: Path):
     return MonitorEvalConfig(**c)
 
 
-def cache(folder: Path, seed: int) -> Path:
+def _raw_episodes(folder: Path, seed: int):
+    """(the split's library, one dict per recorded episode with its inputs x, a and labels)."""
     from lerobot_fork.envs.configs import RobosuiteCanEnvConfig
-    from lerobot_fork.experiments.monitor_eval import _episodes, build_split_library, failure_event, run_dir
+    from lerobot_fork.experiments.monitor_eval import (
+        _episodes,
+        build_split_library,
+        episode_inputs,
+        failure_event,
+        run_dir,
+    )
     from lerobot_fork.monitor.library_io import observation_keys
 
     cfg = _cfg(folder)
     lib, lib_dir, _ = build_split_library(cfg, seed)
     keys = observation_keys(lib_dir, RobosuiteCanEnvConfig().features_map)
-    det = lib.config.detector
-    out = {}
     meta = []
     for m in cfg.methods:
-        path = folder / "rollouts" / f"{run_dir(cfg, seed, m).name}.npz"
-        for ep_seed, ep in sorted(_episodes(path).items()):
-            x = np.concatenate([np.asarray(ep["obs"][k], np.float64).reshape(len(ep["obs"][k]), -1)
-                                for k in keys], axis=1)[:-1]
-            a = np.asarray(ep["action"], np.float64)
-            r = episode_scores(lib, x, a)
-            mon = Monitor(lib)
-            mon.reset(x[0])
-            xs, as_ = lib.scale(x, a)
-            T, K = len(xs), len(r["refs"])
-            comp = np.zeros((T, K, 4))
-            sx, sa = np.empty(xs.shape[1]), np.empty(as_.shape[1])
-            for q, k in enumerate(r["refs"]):
-                n = lib.lengths[k]
-                for t in range(T):
-                    j = int(r["aligned"][t, q])
-                    comp[t, q] = frame_components(lib.obs[k, :n], lib.act[k, :n], xs[t], as_[t], mon.offs[q], j, j,
-                                                  lib.dir_cols, lib.disc_cols, lib.span, det.action_eps,
-                                                  det.tolerance, det.discrete_tolerance, sx, sa)
-            eid = f"{m}/{ep_seed}"
-            out[f"{eid}/comp"] = comp.astype(np.float32)
-            out[f"{eid}/aligned"] = r["aligned"].astype(np.int32)
-            out[f"{eid}/reflen"] = lib.lengths[r["refs"]].astype(np.int32)
-            out[f"{eid}/e"] = r["e"].astype(np.float32)
-            meta.append({"episode": eid, "method": m, "seed": ep_seed, "success": bool(ep["success"]),
+        for ep_seed, ep in sorted(_episodes(folder / "rollouts" / f"{run_dir(cfg, seed, m).name}.npz").items()):
+            x, a = episode_inputs(ep, keys)
+            meta.append({"episode": f"{m}/{ep_seed}", "method": m, "seed": ep_seed, "success": bool(ep["success"]),
                          "set": "calibration" if ep_seed in cfg.seeds("calibration") else "test",
-                         "steps": T, "event_step": failure_event(ep)})
+                         "steps": len(x), "event_step": failure_event(ep), "x": x, "a": a})
+    return lib, meta
+
+
+def _step_components(lib, x, a):
+    """(episode_scores, comp [T, K, 4] the components against each followed reference at its aligned frame,
+    the start offsets [K, D], the scaled inputs)."""
+    r = episode_scores(lib, x, a)
+    mon = Monitor(lib)
+    mon.reset(x[0])
+    xs, as_ = lib.scale(x, a)
+    det = lib.config.detector
+    comp = np.zeros((len(xs), len(r["refs"]), 4))
+    sx, sa = np.empty(xs.shape[1]), np.empty(as_.shape[1])
+    for q, k in enumerate(r["refs"]):
+        n = lib.lengths[k]
+        for t in range(len(xs)):
+            j = int(r["aligned"][t, q])
+            comp[t, q] = frame_components(lib.obs[k, :n], lib.act[k, :n], xs[t], as_[t], mon.offs[q], j, j,
+                                          lib.dir_cols, lib.disc_cols, lib.span, det.action_eps, det.tolerance,
+                                          det.discrete_tolerance, sx, sa)
+    return r, comp, mon.offs, xs
+
+
+def cache(folder: Path, seed: int) -> Path:
+    lib, meta = _raw_episodes(folder, seed)
+    out = {}
+    for m in meta:
+        r, comp, _, _ = _step_components(lib, m.pop("x"), m.pop("a"))
+        eid = m["episode"]
+        out[f"{eid}/comp"] = comp.astype(np.float32)
+        out[f"{eid}/aligned"] = r["aligned"].astype(np.int32)
+        out[f"{eid}/reflen"] = lib.lengths[r["refs"]].astype(np.int32)
+        out[f"{eid}/e"] = r["e"].astype(np.float32)
     dest = folder / f"diag_s{seed}.npz"
     np.savez_compressed(dest, **out)
     (folder / f"diag_s{seed}.json").write_text(json.dumps({"unit": lib.calibration.unit.tolist(),
@@ -126,54 +142,21 @@ def variants(folder: Path, seed: int) -> None:
         evaluate(f"cusum min(e, {cap})", meta, lambda m, c=cap: cusum(np.minimum(m["e"], c)))
 
 
-def _raw_episodes(folder: Path, seed: int):
-    from lerobot_fork.envs.configs import RobosuiteCanEnvConfig
-    from lerobot_fork.experiments.monitor_eval import _episodes, build_split_library, failure_event, run_dir
-    from lerobot_fork.monitor.library_io import observation_keys
-
-    cfg = _cfg(folder)
-    lib, lib_dir, _ = build_split_library(cfg, seed)
-    keys = observation_keys(lib_dir, RobosuiteCanEnvConfig().features_map)
-    meta = []
-    for m in cfg.methods:
-        for ep_seed, ep in sorted(_episodes(folder / "rollouts" / f"{run_dir(cfg, seed, m).name}.npz").items()):
-            x = np.concatenate([np.asarray(ep["obs"][k], np.float64).reshape(len(ep["obs"][k]), -1)
-                                for k in keys], axis=1)[:-1]
-            meta.append({"episode": f"{m}/{ep_seed}", "seed": ep_seed, "success": bool(ep["success"]),
-                         "set": "calibration" if ep_seed in cfg.seeds("calibration") else "test",
-                         "x": x, "a": np.asarray(ep["action"], np.float64), "event_step": failure_event(ep)})
-    return lib, meta
-
-
 def rollout_units(lib, episodes, q=0.925):
-    """Per-column and per-component units from successful rollouts: each at least the demo null's."""
+    """The library with each observation column's unit raised to the q-quantile of the successful rollouts'
+    aligned difference in it (at the step's nearest reference), where that exceeds the demo null's; the weights."""
     from dataclasses import replace
 
-    diffs, comps = [], []
-    det = lib.config.detector
+    diffs = []
     for ep in episodes:
-        r = episode_scores(lib, ep["x"], ep["a"])
-        mon = Monitor(lib)
-        mon.reset(ep["x"][0])
-        xs, as_ = lib.scale(ep["x"], ep["a"])
-        sx, sa = np.empty(xs.shape[1]), np.empty(as_.shape[1])
-        for t in range(len(xs)):
-            best = None
-            for qi, k in enumerate(r["refs"]):
-                n, j = lib.lengths[k], int(r["aligned"][t, qi])
-                c = np.asarray(frame_components(lib.obs[k, :n], lib.act[k, :n], xs[t], as_[t], mon.offs[qi], j, j,
-                                                lib.dir_cols, lib.disc_cols, lib.span, det.action_eps, det.tolerance,
-                                                det.discrete_tolerance, sx, sa))
-                e = (c / lib.calibration.unit).max()
-                if best is None or e < best[0]:
-                    u = xs[t] - lib.obs[k, j]
-                    best = (e, c, np.minimum(np.abs(u), np.abs(u - mon.offs[qi])))
-            comps.append(best[1])
-            diffs.append(best[2])
+        r, comp, offs, xs = _step_components(lib, ep["x"], ep["a"])
+        nearest = (comp / lib.calibration.unit).max(2).argmin(1)  # [T]: the reference that sets e(t)
+        for t, qi in enumerate(nearest):
+            u = xs[t] - lib.obs[r["refs"][qi], int(r["aligned"][t, qi])]
+            diffs.append(np.minimum(np.abs(u), np.abs(u - offs[qi])))
     w = np.maximum(1.0, np.quantile(np.array(diffs), q, axis=0))
     cal = replace(lib.calibration, obs_scale=lib.calibration.obs_scale * w)
-    lib2 = replace(lib, obs=lib.obs / w, calibration=cal)
-    return lib2, w
+    return replace(lib, obs=lib.obs / w, calibration=cal), w
 
 
 def units_variant(folder: Path, seed: int) -> None:
@@ -195,7 +178,6 @@ def units_variant(folder: Path, seed: int) -> None:
     lib2, w = rollout_units(lib, a_half)
     print("column weights", np.round(w, 1))
     report("rollout column units", lib2)
-    # component units: the rollouts' quantile where larger than the demo null's
     lib3, _ = rollout_units(lib2, a_half)
     report("rollout column units, 2 passes", lib3)
 

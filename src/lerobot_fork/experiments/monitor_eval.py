@@ -152,13 +152,19 @@ def build_split_library(cfg: MonitorEvalConfig, seed: int):
     return load_library(lib_dir), lib_dir, RNDScorer.fit(successes, cfg.rnd)
 
 
+def episode_inputs(episode: dict, obs_keys) -> tuple[np.ndarray, np.ndarray]:
+    """(x [T, D], a [T, A]) of a recorded episode: what the policy saw before each step (the library's observation
+    keys, in order) and what it did."""
+    x = np.concatenate([np.asarray(episode["obs"][k], np.float64).reshape(len(episode["obs"][k]), -1)
+                        for k in obs_keys], axis=1)[:-1]
+    return x, np.asarray(episode["action"], np.float64)
+
+
 def score_traces(library, obs_keys, rnd, episode: dict, window: int) -> dict[str, np.ndarray]:
     """Each detector's per-step trace for one recorded episode (observations before each action)."""
     from lerobot_fork.core.monitor import episode_scores
 
-    x = np.concatenate([np.asarray(episode["obs"][k], np.float64).reshape(len(episode["obs"][k]), -1)
-                        for k in obs_keys], axis=1)[:-1]  # [T, D]: what the policy saw before each step
-    a = np.asarray(episode["action"], np.float64)
+    x, a = episode_inputs(episode, obs_keys)
     return {"fork-monitor": episode_scores(library, x, a)["score"],
             "policy-nll": running_mean(-np.asarray(episode["log_prob"], np.float64), window),
             "rnd": running_mean(rnd.score(x), window),
@@ -179,7 +185,8 @@ def not_lifted_trace(can_z) -> np.ndarray:
 
 def _scored(episodes: pd.DataFrame, traces: dict) -> tuple[tuple, dict]:
     """(every score reported, traces with the privileged reference's added from the recorded can heights)."""
-    extra = {f"{e}/{PRIVILEGED}": not_lifted_trace(traces[f"{e}/can_z"]) for e in episodes.episode}
+    extra = {f"{e}/{PRIVILEGED}": not_lifted_trace(traces[f"{e}/can_z"]) for e in episodes.episode
+             if f"{e}/{PRIVILEGED}" not in traces}  # metrics_frame passes on traces thresholds() has completed
     return (*DETECTORS, PRIVILEGED), {**traces, **extra}
 
 
@@ -299,8 +306,8 @@ def metrics_frame(episodes: pd.DataFrame, traces: dict, record: dict) -> pd.Data
     """Metrics on the test rollouts per (split seed or "all", detector, calibration); "all" pools the splits,
     each episode alarmed at its own split's threshold. Calibration "rollouts-band": the time-varying threshold
     of `failure_prediction.band` on the same calibration successes (not for length, which has no spread)."""
-    thr = thresholds(episodes, traces, record)
     scores, traces = _scored(episodes, traces)
+    thr = thresholds(episodes, traces, record)
     test = episodes[episodes.set == "test"]
     alpha = record["config"]["alpha"]
     scored = {}  # (detector, calibration) -> {split seed: (trace transform, threshold)}
