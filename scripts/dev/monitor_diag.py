@@ -69,14 +69,13 @@ def _step_components(lib, x, a):
     xs, as_ = lib.scale(x, a)
     det = lib.config.detector
     comp = np.zeros((len(xs), len(r["refs"]), 4))
-    sx, sa = np.empty(xs.shape[1]), np.empty(as_.shape[1])
     for q, k in enumerate(r["refs"]):
         n = lib.lengths[k]
         for t in range(len(xs)):
             j = int(r["aligned"][t, q])
             comp[t, q] = frame_components(lib.obs[k, :n], lib.act[k, :n], xs[t], as_[t], mon.offs[q], j, j,
                                           lib.dir_cols, lib.disc_cols, lib.span, det.action_eps, det.tolerance,
-                                          det.discrete_tolerance, sx, sa)
+                                          det.discrete_tolerance)
     return r, comp, mon.offs, xs
 
 

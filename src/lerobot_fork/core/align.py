@@ -176,25 +176,33 @@ def dtw_ranges(x, y):
     O(Tx Ty) time and memory; the caller z-scores (the action-onset rule aligns failure rows to success)."""
     tx, ty, dim = x.shape[0], y.shape[0], x.shape[1]
     acc = np.empty((tx, ty))
-    yt = np.ascontiguousarray(y.T)  # [D, Ty]: the row of costs is summed over k in order, vectorized over j
-    row = np.empty(ty)
-    for i in range(tx):
-        row[:] = 0.0
+    yt = np.ascontiguousarray(y.T)  # [D, Ty]: a row of costs is summed over k in order, vectorized over j
+    rows = np.empty((2, ty))
+    for i0 in range(0, tx, 2):
+        # the cost rows of x[i0] and x[i0 + 1] together: each load of yt serves both
+        rows[:] = 0.0
+        r0, r1 = rows[0], rows[1]
+        pair = i0 + 1 < tx
         for k in range(dim):
-            xk = x[i, k]
+            x0 = x[i0, k]
+            x1 = x[i0 + 1, k] if pair else 0.0
             for j in range(ty):
-                t = xk - yt[k, j]
-                row[j] += t * t
-        for j in range(ty):
-            d = row[j]
-            if i == 0 and j == 0:
-                acc[i, j] = d
-            elif i == 0:
-                acc[i, j] = acc[i, j - 1] + d
-            elif j == 0:
-                acc[i, j] = acc[i - 1, j] + d
-            else:
-                acc[i, j] = d + min(acc[i - 1, j - 1], acc[i - 1, j], acc[i, j - 1])
+                yk = yt[k, j]
+                t0, t1 = x0 - yk, x1 - yk
+                r0[j] += t0 * t0
+                r1[j] += t1 * t1
+        for i in range(i0, min(i0 + 2, tx)):
+            row = rows[i - i0]
+            for j in range(ty):
+                d = row[j]
+                if i == 0 and j == 0:
+                    acc[i, j] = d
+                elif i == 0:
+                    acc[i, j] = acc[i, j - 1] + d
+                elif j == 0:
+                    acc[i, j] = acc[i - 1, j] + d
+                else:
+                    acc[i, j] = d + min(acc[i - 1, j - 1], acc[i - 1, j], acc[i, j - 1])
     lo = np.full(tx, ty, np.int64)
     hi = np.full(tx, -1, np.int64)
     i, j = tx - 1, ty - 1

@@ -124,72 +124,144 @@ def _segment_t(xf_i, xs, j, j1):
 
 
 @numba.njit(cache=True)
-def _point_components(xf_i, af_i, nf, x, a, dir_cols, off, eps):
-    """(direction, size, observation) difference of one failure frame to one point of the success."""
-    ns = 0.0
-    for c in dir_cols:
-        ns += a[c] ** 2
-    ns = math.sqrt(ns)
-    m = min(nf, ns)
-    d = 0.0
-    if m > 0.0:
+def success_tables(xs, as_, dir_cols):
+    """What `window_components` reads of each success frame, computed once per success: its continuous actions
+    gathered (cs [T, C]), their norms (ns [T]) and unit vectors (us [T, C]), its segments to the next frame
+    (dx [T, D], squared lengths den [T]; 0 at the last frame)."""
+    ts, dim, nc = xs.shape[0], xs.shape[1], dir_cols.shape[0]
+    cs, us, ns = np.empty((ts, nc)), np.zeros((ts, nc)), np.zeros(ts)
+    dx, den = np.zeros((ts, dim)), np.zeros(ts)
+    for j in range(ts):
         s = 0.0
-        for c in dir_cols:
-            u = af_i[c] / nf - a[c] / ns
-            s += u * u
-        d = 0.5 * math.sqrt(s) * m / (m + eps)
-    size = 0.0
-    for c in dir_cols:
-        size = max(size, abs(af_i[c] - a[c]))
-    st = 0.0
-    for k in range(x.shape[0]):
-        u = xf_i[k] - x[k]
-        st = max(st, min(abs(u), abs(u - off[k])))
-    return d, size, st
+        for q in range(nc):
+            cs[j, q] = as_[j, dir_cols[q]]
+            s += cs[j, q] ** 2
+        ns[j] = math.sqrt(s)
+        if ns[j] > 0.0:
+            for q in range(nc):
+                us[j, q] = cs[j, q] / ns[j]
+        if j + 1 < ts:
+            s = 0.0
+            for k in range(dim):
+                dx[j, k] = xs[j + 1, k] - xs[j, k]
+                s += dx[j, k] * dx[j, k]
+            den[j] = s
+    return cs, us, ns, dx, den
 
 
 @numba.njit(cache=True)
-def frame_components(xs, as_, xf_i, af_i, off, lo_i, hi_i, dir_cols, disc_cols, span, eps, tol, tol_disc, x, a):
-    """(direction, size, command, state) of one failure frame (xf_i [D], af_i [A]) against the success frames
-    within tol of its aligned range [lo_i, hi_i] (module doc, step 3); x [D], a [A]: scratch."""
-    ts, dim, adim = xs.shape[0], xs.shape[1], as_.shape[1]
-    nf = 0.0
-    for c in dir_cols:
-        nf += af_i[c] ** 2
-    nf = math.sqrt(nf)
-    j0, j1 = max(lo_i - tol, 0), min(hi_i + tol, ts - 1)
+def _direction(uf, nf, u, n, eps):
+    """Damped half distance of two unit action vectors (norms nf, n): 0 when either action is zero."""
+    m = min(nf, n)
+    if m <= 0.0:
+        return 0.0
+    s = 0.0
+    for q in range(uf.shape[0]):
+        d = uf[q] - u[q]
+        s += d * d
+    return 0.5 * math.sqrt(s) * m / (m + eps)
+
+
+@numba.njit(cache=True)
+def _state_within(xf_i, xs_j, dx_j, t, off, bound):
+    """max over columns of min(|u|, |u - off|), u = failure frame - (success frame + t segment), stopping once it
+    reaches `bound` (the caller keeps the smallest over points, so the rest cannot lower it)."""
+    st = 0.0
+    for k in range(xf_i.shape[0]):
+        u = xf_i[k] - (xs_j[k] + t * dx_j[k]) if t > 0.0 else xf_i[k] - xs_j[k]
+        st = max(st, min(abs(u), abs(u - off[k])))
+        if st >= bound:
+            break
+    return st
+
+
+@numba.njit(cache=True)
+def window_components(xf_i, cf, uf, nf, xs, cs, us, ns, dx, den, off, j0, j1, eps, ca, ua):
+    """(direction, size, state) of one failure frame (observation xf_i [D]; continuous action cf [C], its unit
+    vector uf and norm nf) against success frames j0..j1 (tables from `success_tables`) and, between each two, the
+    point of the segment nearest the failure frame (module doc, step 3); ca, ua [C]: scratch."""
+    nc = cf.shape[0]
     best_dir, best_size, best_state = np.inf, np.inf, np.inf
     for j in range(j0, j1 + 1):
-        # the frame itself, then the point of its segment nearest the failure frame (t 0: the frame again)
-        d, size, st = _point_components(xf_i, af_i, nf, xs[j], as_[j], dir_cols, off, eps)
-        best_dir, best_size, best_state = min(best_dir, d), min(best_size, size), min(best_state, st)
-        t = _segment_t(xf_i, xs, j, j1)
-        if t > 0.0:
-            jn = min(j + 1, ts - 1)
-            for k in range(dim):
-                x[k] = xs[j, k] + t * (xs[jn, k] - xs[j, k])
-            for c in range(adim):
-                a[c] = as_[j, c] + t * (as_[jn, c] - as_[j, c])
-            d, size, st = _point_components(xf_i, af_i, nf, x, a, dir_cols, off, eps)
-            best_dir, best_size, best_state = min(best_dir, d), min(best_size, size), min(best_state, st)
-    best_disc = command_disagreement(af_i, as_, lo_i - tol_disc, hi_i + tol_disc, disc_cols, span)
-    has_dir = dir_cols.shape[0] > 0
-    return best_dir if has_dir else 0.0, best_size if has_dir else 0.0, best_disc, best_state
+        best_dir = min(best_dir, _direction(uf, nf, us[j], ns[j], eps))
+        size = 0.0
+        for q in range(nc):
+            size = max(size, abs(cf[q] - cs[j, q]))
+        best_size = min(best_size, size)
+        best_state = min(best_state, _state_within(xf_i, xs[j], dx[j], 0.0, off, best_state))
+        if j >= j1 or den[j] <= 0.0:
+            continue
+        num = 0.0
+        for k in range(xf_i.shape[0]):
+            num += (xf_i[k] - xs[j, k]) * dx[j, k]
+        t = min(max(num / den[j], 0.0), 1.0)
+        if t <= 0.0:
+            continue
+        s = 0.0
+        for q in range(nc):
+            ca[q] = cs[j, q] + t * (cs[j + 1, q] - cs[j, q])
+            s += ca[q] ** 2
+        n = math.sqrt(s)
+        for q in range(nc):
+            ua[q] = ca[q] / n if n > 0.0 else 0.0
+        best_dir = min(best_dir, _direction(uf, nf, ua, n, eps))
+        size = 0.0
+        for q in range(nc):
+            size = max(size, abs(cf[q] - ca[q]))
+        best_size = min(best_size, size)
+        best_state = min(best_state, _state_within(xf_i, xs[j], dx[j], t, off, best_state))
+    return best_dir, best_size, best_state
+
+
+@numba.njit(cache=True)
+def _failure_action(af_i, dir_cols, cf, uf):
+    """Gather the failure frame's continuous action into cf, its unit vector into uf; -> its norm."""
+    s = 0.0
+    for q in range(dir_cols.shape[0]):
+        cf[q] = af_i[dir_cols[q]]
+        s += cf[q] ** 2
+    nf = math.sqrt(s)
+    for q in range(dir_cols.shape[0]):
+        uf[q] = cf[q] / nf if nf > 0.0 else 0.0
+    return nf
+
+
+@numba.njit(cache=True)
+def frame_components(xs, as_, xf_i, af_i, off, lo_i, hi_i, dir_cols, disc_cols, span, eps, tol, tol_disc):
+    """(direction, size, command, state) of one failure frame (xf_i [D], af_i [A]) against the success frames
+    within tol of its aligned range [lo_i, hi_i] (module doc, step 3): the streaming monitor's call, with the
+    success's tables made for the window only."""
+    nc = dir_cols.shape[0]
+    j0, j1 = max(lo_i - tol, 0), min(hi_i + tol, xs.shape[0] - 1)
+    cs, us, ns, dx, den = success_tables(xs[j0:j1 + 1], as_[j0:j1 + 1], dir_cols)
+    cf, uf, ca, ua = np.empty(nc), np.empty(nc), np.empty(nc), np.empty(nc)
+    nf = _failure_action(af_i, dir_cols, cf, uf)
+    d, size, st = window_components(xf_i, cf, uf, nf, xs[j0:j1 + 1], cs, us, ns, dx, den, off, 0, j1 - j0, eps,
+                                    ca, ua)
+    disc = command_disagreement(af_i, as_, lo_i - tol_disc, hi_i + tol_disc, disc_cols, span)
+    if nc == 0:
+        return 0.0, 0.0, disc, st
+    return d, size, disc, st
 
 
 @numba.njit(cache=True)
 def components(xs, xf, as_, af_, lo, hi, dir_cols, disc_cols, eps, tol, tol_disc):
     """[Tf, 4] divergence components of failure frames (module doc, step 3). xs [Ts, D], xf [Tf, D]: scaled
     observations; as_ [Ts, A], af_ [Tf, A]: actions, continuous columns scaled."""
-    tf, dim, adim = xf.shape[0], xs.shape[1], as_.shape[1]
+    tf, ts, nc = xf.shape[0], xs.shape[0], dir_cols.shape[0]
     span = command_spans(af_, as_, disc_cols)
     off = xf[0] - xs[0]  # where the two attempts started apart
+    cs, us, ns, dx, den = success_tables(xs, as_, dir_cols)
+    cf, uf, ca, ua = np.empty(nc), np.empty(nc), np.empty(nc), np.empty(nc)
     out = np.zeros((tf, 4))
-    x = np.empty(dim)
-    a = np.empty(adim)
     for i in range(tf):
-        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = frame_components(
-            xs, as_, xf[i], af_[i], off, lo[i], hi[i], dir_cols, disc_cols, span, eps, tol, tol_disc, x, a)
+        nf = _failure_action(af_[i], dir_cols, cf, uf)
+        d, size, st = window_components(xf[i], cf, uf, nf, xs, cs, us, ns, dx, den, off, max(lo[i] - tol, 0),
+                                        min(hi[i] + tol, ts - 1), eps, ca, ua)
+        if nc > 0:
+            out[i, 0], out[i, 1] = d, size
+        out[i, 2] = command_disagreement(af_[i], as_, lo[i] - tol_disc, hi[i] + tol_disc, disc_cols, span)
+        out[i, 3] = st
     return out
 
 

@@ -113,9 +113,7 @@ def _step(obs, act, lengths, refs, offs, acc, x_t, a_t, t, unit, dir_cols, disc_
           aligned):
     """One step for the followed references refs [K]: updates acc [K, L] (DTW rows) and aligned [K] in place;
     -> e(t) = min_k e_k(t)."""
-    dim, adim = obs.shape[2], act.shape[2]
-    x = np.empty(dim)
-    a = np.empty(adim)
+    dim = obs.shape[2]
     best = np.inf
     for q in range(refs.shape[0]):
         k = refs[q]
@@ -142,7 +140,7 @@ def _step(obs, act, lengths, refs, offs, acc, x_t, a_t, t, unit, dir_cols, disc_
                 jstar = j
         aligned[q] = jstar
         comp = frame_components(obs[k, :n], act[k, :n], x_t, a_t, offs[q], jstar, jstar, dir_cols, disc_cols, span,
-                                eps, tol, tol_disc, x, a)  # (direction, size, command, state)
+                                eps, tol, tol_disc)  # (direction, size, command, state)
         e = 0.0
         for c in range(4):
             if unit[c] > 0.0:
