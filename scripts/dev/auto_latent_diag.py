@@ -49,7 +49,7 @@ def main():
         obs, act = [d["obs"][s] for s in succ], [d["act"][s] for s in succ]
         part = cal.extra["partners"]
         comps = [A.pair_components(obs[part[k]], act[part[k]], obs[k], act[k], cal.obs_scale, cal.act_scale, CONT,
-                                   DISC, cfg.action_eps, cfg.tolerance, cfg.discrete_tolerance)[0]
+                                   DISC, cfg.action_eps, cfg.tolerance, cfg.discrete_tolerance, cfg.start_frames)[0]
                  for k in range(len(obs))]
         for drop, name in (([3], "without the observation component"), ([0, 1, 2], "observation component only")):
             u = cal.unit.copy()

@@ -3,17 +3,17 @@ preset's output moved: per preset and alignment, per pair tau_s, tau_f, keep_len
 every signal array, on the bundled 12-pair sample and on planted pairs (core/synthetic.py, a few seeds and shapes).
 tests/core/test_preset_golden.py compares today's detectors against it; the committed file was written by the
 code of commit 6f8f1e5 (before the detectors were split into one module each), except the `auto` entries,
-rewritten when auto learned to compare with the success between its frames (session 5; every other entry is
-still 6f8f1e5's):
+rewritten when auto learned to compare with the success between its frames (session 5) and again when its start
+became the median of its first frames (session 20, `--only auto`: no fork moved, the signals did); every other entry
+is still 6f8f1e5's:
 
-    .venv/bin/python scripts/dev/preset_golden.py tests/core/data/preset_golden.json
+    .venv/bin/python scripts/dev/preset_golden.py tests/core/data/preset_golden.json [--only auto]
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
-import sys
 import tempfile
 from pathlib import Path
 
@@ -123,7 +123,22 @@ def preset_forks() -> dict:
     return out
 
 
+def main(argv=None):
+    import argparse
+
+    ap = argparse.ArgumentParser()
+    ap.add_argument("out", type=Path)
+    ap.add_argument("--only", help="rewrite only this preset's hashes and entries (its name and its overrides'), "
+                                   "keeping the others as the file has them")
+    a = ap.parse_args(argv)
+    golden = preset_forks()
+    if a.only:
+        old = json.loads(a.out.read_text())
+        for part in ("hashes", "override_hashes", "forks"):  # keys: preset, preset+override, preset/align/inputs
+            golden[part] = {k: (golden[part] if k.split("/")[0].split("+")[0] == a.only else old[part])[k]
+                            for k in old[part]}
+    a.out.write_text(json.dumps(golden, indent=1) + "\n")
+
+
 if __name__ == "__main__":
-    golden = preset_forks()  # one line per entry
-    lines = [f" {json.dumps(k)}: {json.dumps(v)}" for k, v in golden.pop("forks").items()]
-    Path(sys.argv[1]).write_text(json.dumps(golden, indent=1)[:-2] + ',\n "forks": {\n' + ",\n".join(lines) + "\n}}\n")
+    main()

@@ -81,6 +81,28 @@ def test_units_of_one_column_do_not_move_a_fork():
         np.testing.assert_array_equal(moved.tau_f, base.tau_f)
 
 
+def test_a_stale_first_frame_does_not_choose_the_null():
+    # robomimic's dataset_states_to_obs writes, as every episode's first observation, what reset_to returns, whose
+    # object-to-eef half is stale: the same values in every episode. With starts that differ (start_spread 1), the
+    # median of the first 3 frames still tells the attempts' starts apart, so the null partners and forks hold;
+    # frame 0 alone (start_frames=1) makes every start alike and the partners arbitrary
+    within = {}
+    for k in (1, 3):
+        errs = []
+        for seed in range(10):
+            pairs = planted_task(np.random.default_rng(seed), pairs=12, noise=0.005, start_spread=1.0)
+            stale = []
+            for os_, as_, of_, af_, fork in pairs:
+                os_, of_ = os_.copy(), of_.copy()
+                os_[0] = of_[0] = 0.0
+                stale.append((os_, as_, of_, af_, fork))
+            errs.append(_errors(stale, AutoConfig(start_frames=k))[1])
+        within[k] = np.mean(np.abs(np.concatenate(errs)) <= 8)
+    assert within[3] >= 0.97 and within[3] > within[1], within
+    with pytest.raises(ForkError, match="start_frames"):
+        AutoConfig(start_frames=0)
+
+
 def test_roles_and_calibration_choices():
     pairs = planted_task(np.random.default_rng(1), pairs=8)
     arrays = [p[:4] for p in pairs]

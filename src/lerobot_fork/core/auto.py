@@ -2,7 +2,8 @@
 docs/fork_accuracy.md, "auto").
 
 Null: two successful attempts from nearby initial states show what "still on a successful path" looks like.
-Each success is compared with its nearest other success (by initial state) exactly as a failure is compared
+Each success is compared with its nearest other success (by where it starts: per column the median of its first
+`start_frames` frames, so one bad first frame does not choose the partner) exactly as a failure is compared
 with its success; the distribution of that divergence sets every unit the detector uses, so it holds no
 constant in any dataset's units and no column index.
 
@@ -21,7 +22,8 @@ Per pair (failure f against its success s):
    - size: largest |a_f(i) - a_s(j)| over the continuous action columns (a change of speed keeps the direction);
    - command: largest |a_f(i) - a_s(j)| / span over the discrete action columns, within `discrete_tolerance`;
    - state: largest |o_f(i) - o_s(j)| over the observation columns, or that difference less the two attempts'
-     offset at frame 0 where smaller (null pairs start apart; a failure that lines up beside the goal).
+     offset at the start (`start_state`) where smaller (null pairs start apart; a failure that lines up beside the
+     goal).
 4. Normalize: each component is divided by its `quantile` over the null (the command component by at least
    half its span: successes may never disagree in a command); e(i) = the largest normalized component,
    smoothed over `smooth_width` frames. On the null, e > 1 happens on about (1 - quantile) of the frames.
@@ -66,14 +68,16 @@ class AutoConfig(Knobs):
     discrete_tolerance: int = 3  # ... and for the commands (an open/close a frame or two apart)
     smooth_width: int = 1  # centred moving average of e before the CUSUM
     min_prefix: int = 12  # a failure keeps max(min_prefix, tau_f) frames (clipped to its length)
+    start_frames: int = 3  # an attempt's start (null partners, start offset): the median of its first frames
 
     def __post_init__(self):
         if not 0.5 <= self.quantile < 1.0 or not 0.0 < self.false_alarm < 1.0:
             raise ForkError(f"quantile in [0.5, 1) and false_alarm in (0, 1) required, got {self.quantile}, "
                             f"{self.false_alarm}")
         if self.action_eps < 0 or self.tolerance < 0 or self.discrete_tolerance < 0 or self.smooth_width < 1 \
-                or self.min_prefix < 0:
-            raise ForkError(f"action_eps, tolerances, min_prefix >= 0 and smooth_width >= 1 required: {self}")
+                or self.min_prefix < 0 or self.start_frames < 1:
+            raise ForkError(f"action_eps, tolerances, min_prefix >= 0, smooth_width and start_frames >= 1 required: "
+                            f"{self}")
 
     detector = "auto"
     legacy = None  # hash = sha256 of every knob and the detector's name (knobs.py)
@@ -107,6 +111,18 @@ def column_scales(frames: np.ndarray) -> np.ndarray:
     std = frames.std(axis=0)
     s = np.where(s > 1e-12 * (1 + np.abs(q1)), s, std)
     return np.where(s > 1e-12 * (1 + np.abs(q1)), s, 1.0)
+
+
+@numba.njit(cache=True)
+def start_state(x, k):
+    """[D] where an attempt starts: per column the median of its first k frames (fewer where it is shorter), so that
+    one bad first frame does not move it (robomimic's dataset_states_to_obs writes the observation that reset_to
+    returns, whose object-to-eef half is stale)."""
+    n = min(k, x.shape[0])
+    out = np.empty(x.shape[1])
+    for c in range(x.shape[1]):
+        out[c] = np.median(x[:n, c])
+    return out
 
 
 @numba.njit(cache=True)
@@ -245,12 +261,12 @@ def frame_components(xs, as_, xf_i, af_i, off, lo_i, hi_i, dir_cols, disc_cols, 
 
 
 @numba.njit(cache=True)
-def components(xs, xf, as_, af_, lo, hi, dir_cols, disc_cols, eps, tol, tol_disc):
+def components(xs, xf, as_, af_, lo, hi, dir_cols, disc_cols, eps, tol, tol_disc, start):
     """[Tf, 4] divergence components of failure frames (module doc, step 3). xs [Ts, D], xf [Tf, D]: scaled
     observations; as_ [Ts, A], af_ [Tf, A]: actions, continuous columns scaled."""
     tf, ts, nc = xf.shape[0], xs.shape[0], dir_cols.shape[0]
     span = command_spans(af_, as_, disc_cols)
-    off = xf[0] - xs[0]  # where the two attempts started apart
+    off = start_state(xf, start) - start_state(xs, start)  # where the two attempts started apart
     cs, us, ns, dx, den = success_tables(xs, as_, dir_cols)
     cf, uf, ca, ua = np.empty(nc), np.empty(nc), np.empty(nc), np.empty(nc)
     out = np.zeros((tf, 4))
@@ -266,13 +282,13 @@ def components(xs, xf, as_, af_, lo, hi, dir_cols, disc_cols, eps, tol, tol_disc
 
 
 @numba.njit(cache=True)
-def column_differences(xs, xf, a_s, a_f, lo, hi, tol):
+def column_differences(xs, xf, a_s, a_f, lo, hi, tol, start):
     """[Tf, D + A] per column, the smallest |difference| over the success frames within tol of the aligned
     range and the points between them nearest the failure frame (observations: also allowing for the start
     offset, as `components`). xs, xf: observations scaled for the projection; the differences are in their
     units."""
     tf, ts, dim, adim = xf.shape[0], xs.shape[0], xs.shape[1], a_s.shape[1]
-    off = xf[0] - xs[0]
+    off = start_state(xf, start) - start_state(xs, start)
     out = np.full((tf, dim + adim), np.inf)
     for i in range(tf):
         j0, j1 = max(lo[i] - tol, 0), min(hi[i] + tol, ts - 1)
@@ -329,7 +345,7 @@ def cusum_alarm(e, height):
 
 
 @numba.njit(cache=True)
-def pair_components(os_, as_, of_, af_, obs_scale, act_scale, dir_cols, disc_cols, eps, tol, tol_disc):
+def pair_components(os_, as_, of_, af_, obs_scale, act_scale, dir_cols, disc_cols, eps, tol, tol_disc, start):
     """Scale, align, and compute the components of one pair -> (comp [Tf, 4], lo [Tf], hi [Tf])."""
     xs = os_ / obs_scale
     xf = of_ / obs_scale
@@ -339,7 +355,7 @@ def pair_components(os_, as_, of_, af_, obs_scale, act_scale, dir_cols, disc_col
         a_s[:, c] /= act_scale[c]
         a_f[:, c] /= act_scale[c]
     lo, hi = dtw_ranges(xf, xs)
-    return components(xs, xf, a_s, a_f, lo, hi, dir_cols, disc_cols, eps, tol, tol_disc), lo, hi
+    return components(xs, xf, a_s, a_f, lo, hi, dir_cols, disc_cols, eps, tol, tol_disc, start), lo, hi
 
 
 def _null_partners(initial: np.ndarray, scale: np.ndarray) -> np.ndarray:
@@ -361,20 +377,22 @@ def calibrate(successes, dir_cols, disc_cols, config: AutoConfig = AutoConfig())
     act = [np.ascontiguousarray(a, np.float64) for _, a in successes]
     spread_o = column_scales(np.concatenate(obs))
     spread_a = column_scales(np.concatenate(act))
-    partner = _null_partners(np.stack([o[0] for o in obs]), spread_o)
+    partner = _null_partners(np.stack([start_state(o, config.start_frames) for o in obs]), spread_o)
     # pass 1: align by column spreads; each column's unit = the null quantile of its aligned difference
     diffs = []
     for k in range(len(obs)):
         xs, xf = obs[partner[k]] / spread_o, obs[k] / spread_o
         lo, hi = dtw_ranges(xf, xs)
-        diffs.append(column_differences(xs, xf, act[partner[k]], act[k], lo, hi, config.tolerance))
+        diffs.append(column_differences(xs, xf, act[partner[k]], act[k], lo, hi, config.tolerance,
+                                         config.start_frames))
     col_unit = np.quantile(np.concatenate(diffs), config.quantile, axis=0)
     col_unit[:obs[0].shape[1]] *= spread_o  # back to the columns' own units
     dim = obs[0].shape[1]
     obs_scale = np.where(col_unit[:dim] > 0, col_unit[:dim], spread_o)
     act_scale = np.where(col_unit[dim:] > 0, col_unit[dim:], spread_a)
     comps = [pair_components(obs[partner[k]], act[partner[k]], obs[k], act[k], obs_scale, act_scale, dir_cols,
-                             disc_cols, config.action_eps, config.tolerance, config.discrete_tolerance)[0]
+                             disc_cols, config.action_eps, config.tolerance, config.discrete_tolerance,
+                             config.start_frames)[0]
              for k in range(len(obs))]
     allc = np.concatenate(comps)
     unit = np.maximum(np.quantile(allc, config.quantile, axis=0), 1e-9)  # identical successes: any difference counts
@@ -394,7 +412,7 @@ def detect(os_, as_, of_, af_, calibration: Calibration, dir_cols, disc_cols, co
                                    np.ascontiguousarray(of_, np.float64), np.ascontiguousarray(af_, np.float64),
                                    calibration.obs_scale, calibration.act_scale, np.asarray(dir_cols, np.int64),
                                    np.asarray(disc_cols, np.int64), config.action_eps, config.tolerance,
-                                   config.discrete_tolerance)
+                                   config.discrete_tolerance, config.start_frames)
     e = divergence(comp, calibration.unit, config.smooth_width)
     tau_f, fallback = cusum_alarm(e, calibration.height)
     if with_state:
@@ -404,12 +422,12 @@ def detect(os_, as_, of_, af_, calibration: Calibration, dir_cols, disc_cols, co
 
 @numba.njit(cache=True)
 def _mine_batch(obs_s, act_s, obs_f, act_f, off_s, off_f, obs_scale, act_scale, unit, height, dir_cols, disc_cols,
-                eps, tol, tol_disc, width, jmap_out, d_o_out, e_out, cand_out, tau_s, tau_f, fallback):
+                eps, tol, tol_disc, start, width, jmap_out, d_o_out, e_out, cand_out, tau_s, tau_f, fallback):
     """Every packed pair in one compiled loop (`mine_auto`): the success-axis signals and the fork of each."""
     for k in range(off_s.shape[0] - 1):
         a, b, c, d = off_s[k], off_s[k + 1], off_f[k], off_f[k + 1]
         comp, lo, hi = pair_components(obs_s[a:b], act_s[a:b], obs_f[c:d], act_f[c:d], obs_scale, act_scale,
-                                       dir_cols, disc_cols, eps, tol, tol_disc)
+                                       dir_cols, disc_cols, eps, tol, tol_disc, start)
         e = divergence(comp, unit, width)
         t, fb = cusum_alarm(e, height)
         jmap = jmap_out[a:b]
@@ -453,7 +471,7 @@ def mine_auto(pairs: Sequence, config: AutoConfig = AutoConfig(), pair_ids: Sequ
     fallback = np.zeros(len(ts), np.bool_)
     _mine_batch(*packed, off, off_f, calibration.obs_scale, calibration.act_scale, calibration.unit,
                 float(calibration.height), cont, disc, float(config.action_eps), int(config.tolerance),
-                int(config.discrete_tolerance), int(config.smooth_width), flat["jmap"], flat["d_o"], flat["d_a"],
-                flat["candidates"], tau_s, tau_f, fallback)
+                int(config.discrete_tolerance), int(config.start_frames), int(config.smooth_width), flat["jmap"],
+                flat["d_o"], flat["d_a"], flat["candidates"], tau_s, tau_f, fallback)
     flat["score_raw"][:] = flat["score"][:] = flat["d_a"]
     return batch_forks(pair_ids, config, ts, tf, off, flat, ts.copy(), tau_s, tau_f, fallback, calibration)
