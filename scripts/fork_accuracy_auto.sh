@@ -21,12 +21,31 @@ run() {  # name family seed modes
     --align time dtw --out "docs/results/acc_auto_$name" > /dev/null
   echo "done $name"
 }
+robomimic_obs() {  # name: its states replayed by robomimic's dataset_states_to_obs.py (3-4 min per 100 pairs)
+  local src=outputs/gen/$1.hdf5 out=outputs/gen/$1_robomimic_obs.hdf5 ds=outputs/ds/$1_robomimic_obs
+  if [ ! -d "$ds" ]; then
+    if [ ! -f "$out" ]; then
+      .venv/bin/python -m robomimic.scripts.dataset_states_to_obs --dataset "$src" --output_name "$(basename "$out")" \
+        --done_mode 2 --copy_rewards --copy_dones > /dev/null 2>&1
+      .venv/bin/python scripts/copy_fork_labels.py "$src" "$out"
+    fi
+    $LF convert robomimic --hdf5 "$out" --repo-id "local/$1_robomimic_obs" --root "$ds" > /dev/null
+  fi
+  $LF evaluate-forks --repo-id "local/$1_robomimic_obs" --root "$ds" --presets auto action_cusum_can action_onset_can \
+    paper --align time dtw --out "docs/results/acc_auto_$1_robomimic_obs" > /dev/null
+  echo "done $1 robomimic obs"
+}
 mkdir -p outputs/gen outputs/ds
 run scripted_mixed_s0 scripted 0 $SCRIPTED   # development
 run scripted_toss_s1 scripted 1 toss         # development
 # development since session 19 (seeds 0 and 1 are saturated); the file it read is committed, since another
 # machine's generate gives one that differs in the last digits: tar -xJf scripts/dev/data/scripted_mixed_s7.tar.xz -C outputs/ds
 run scripted_mixed_s7 scripted 7 $SCRIPTED   # development
+# development since session 20: the same pairs with observations from robomimic's dataset_states_to_obs.py (below);
+# s7's is committed (tar -xJf scripts/dev/data/scripted_mixed_s7_robomimic_obs.tar.xz -C outputs/ds), s0's is made
+# from this machine's s0
+robomimic_obs scripted_mixed_s0
+robomimic_obs scripted_mixed_s7
 run scripted_mixed_s2 scripted 2 $SCRIPTED   # test
 run scripted_mixed_s3 scripted 3 $SCRIPTED   # test
 run operator_mixed_s23 operator 23 $OPERATOR # test (second demonstrator family)
@@ -52,21 +71,11 @@ $LF evaluate-forks --repo-id local/$img --root outputs/ds/$img --presets auto pa
 echo "done $img"
 # a file whose observations come out of robomimic's own dataset_states_to_obs.py (states replayed in robomimic's
 # env wrapper; 100 new scripted pairs, seed 6), the labels copied over, then converted like any RoboMimic file
-rm_src=outputs/gen/scripted_mixed_s6.hdf5 rm_out=outputs/gen/scripted_mixed_s6_robomimic_obs.hdf5
-[ -f $rm_src ] || $LF generate can-paired --pairs 100 --seed 6 --failure-modes $SCRIPTED --out $rm_src --workers 2 \
-  > outputs/gen/scripted_mixed_s6.json
-if [ ! -f $rm_out ]; then
-  .venv/bin/python -m robomimic.scripts.dataset_states_to_obs --dataset $rm_src \
-    --output_name "$(basename $rm_out)" --done_mode 2 --copy_rewards --copy_dones > /dev/null 2>&1
-  .venv/bin/python scripts/copy_fork_labels.py $rm_src $rm_out
-fi
-rm_ds=outputs/ds/scripted_mixed_s6_robomimic_obs
-[ -d $rm_ds ] || $LF convert robomimic --hdf5 $rm_out --repo-id local/s6_robomimic_obs --root $rm_ds > /dev/null
-$LF evaluate-forks --repo-id local/s6_robomimic_obs --root $rm_ds --presets auto action_cusum_can action_onset_can \
-  paper --align time dtw --out docs/results/acc_auto_scripted_mixed_s6_robomimic_obs > /dev/null
-echo "done s6 robomimic obs"
+[ -f outputs/gen/scripted_mixed_s6.hdf5 ] || $LF generate can-paired --pairs 100 --seed 6 --failure-modes $SCRIPTED \
+  --out outputs/gen/scripted_mixed_s6.hdf5 --workers 2 > outputs/gen/scripted_mixed_s6.json
+robomimic_obs scripted_mixed_s6
 # the same pairs with the generator's own observations (the control for the file above)
-[ -d outputs/ds/scripted_mixed_s6 ] || $LF convert robomimic --hdf5 $rm_src --repo-id local/scripted_mixed_s6 \
+[ -d outputs/ds/scripted_mixed_s6 ] || $LF convert robomimic --hdf5 outputs/gen/scripted_mixed_s6.hdf5 --repo-id local/scripted_mixed_s6 \
   --root outputs/ds/scripted_mixed_s6 > /dev/null
 $LF evaluate-forks --repo-id local/scripted_mixed_s6 --root outputs/ds/scripted_mixed_s6 --presets auto \
   action_cusum_can action_onset_can paper --align time dtw --out docs/results/acc_auto_scripted_mixed_s6 > /dev/null
