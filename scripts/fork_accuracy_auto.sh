@@ -12,7 +12,7 @@ SCRIPTED=toss,drop,wrong_bin,miss
 OPERATOR=toss,knock,dropback,hesitate
 run() {  # name family seed modes
   local name=$1 family=$2 seed=$3 modes=$4 hdf5=outputs/gen/$1.hdf5 ds=outputs/ds/$1
-  if [ ! -f "$hdf5" ]; then
+  if [ ! -d "$ds" ] && [ ! -f "$hdf5" ]; then  # a dataset at hand (e.g. unpacked from a committed tar) is kept
     $LF generate can-paired --family "$family" --pairs 100 --seed "$seed" --failure-modes "$modes" \
       --out "$hdf5" --workers 2 > "outputs/gen/$name.json"
   fi

@@ -22,21 +22,42 @@ RESULTS = ROOT / "docs" / "results"
 FILES = {
     "scripted_mixed_s0": ("development (tuned on)", "many"),
     "scripted_toss_s1": ("development (tuned on)", "many"),
-    "scripted_mixed_s7": ("development (new in session 19, nothing tuned on it yet)", "once"),
-    "scripted_mixed_s2": ("test", "twice (v1, v2)"),
-    "scripted_mixed_s3": ("test", "twice (v1, v2)"),
-    "operator_mixed_s23": ("test (second demonstrator family)", "twice (v1, v2)"),
+    "scripted_mixed_s7": ("development (new in session 19)", "many"),
+    "scripted_mixed_s0_robomimic_obs": ("development (new in session 20: s0 with robomimic's observations)", "many"),
+    "scripted_mixed_s7_robomimic_obs": ("development (new in session 20: s7 with robomimic's observations)", "many"),
+    "scripted_mixed_s2": ("test", "3 times (v1, v2, v3)"),
+    "scripted_mixed_s3": ("test", "3 times (v1, v2, v3)"),
+    "operator_mixed_s23": ("test (second demonstrator family)",
+                           "3 times (v1, v2 on an earlier build of the file, sha256 659eeea0e45d..., lost; v3)"),
     "operator_mixed_s20": ("test (second demonstrator family, earlier operator version)", "twice (v1, v2)"),
-    "scripted_mixed_s6": ("test (control: the same pairs, the generator's own observations)", "once"),
-    "scripted_mixed_s6_robomimic_obs": ("test (observations from robomimic's dataset_states_to_obs.py)", "once"),
-    "scripted_img_s4_state": ("test (rendered pairs, state space)", "once"),
-    "scripted_img_s4_latent": ("test (rendered pairs, random_conv latents)", "once"),
+    "scripted_mixed_s6": ("test (control: the same pairs, the generator's own observations)", "twice (v2, v3)"),
+    "scripted_mixed_s6_robomimic_obs": ("test (observations from robomimic's dataset_states_to_obs.py)",
+                                        "twice (v2, v3)"),
+    "scripted_img_s4_state": ("test (rendered pairs, state space)", "twice (v2, v3)"),
+    "scripted_img_s4_latent": ("test (rendered pairs, random_conv latents)", "twice (v2, v3)"),
 }
 ROWS = (("auto", "dtw"), ("action_cusum_can", "dtw"), ("action_onset_can", "dtw"), ("paper", "time"))
 
 
 def _fmt(v):
     return f"{v:.2f}" if isinstance(v, float) and not float(v).is_integer() else str(int(v)) if isinstance(v, float) else str(v)
+
+
+def _moved(old_path, labels, new_path) -> list[str]:
+    """Per file, the auto forks that differ between two folders of per-pair results, and both within-8 shares."""
+    out = []
+    for name in FILES:
+        old, new = old_path(name), new_path(name)
+        if old.exists() and new.exists():
+            a, b = (pd.read_csv(p).query("preset == 'auto' and align == 'dtw'").set_index("pair_id") for p in (old, new))
+            moved = a.index[a.tau_f != b.tau_f.reindex(a.index)]
+            within = [float((x.error.abs() <= 8).mean()) for x in (a, b)]
+            late = [float((x.error > 8).mean()) for x in (a, b)]
+            out.append(f"- {name}: {len(moved)} of {len(a)} moved ("
+                       + ", ".join(f"pair {p}: {a.error[p]:+d} -> {b.error[p]:+d}" for p in moved)
+                       + f"); within 8 {labels[0]} {within[0]:.2f}, {labels[1]} {within[1]:.2f}; late > 8 "
+                       f"{labels[0]} {late[0]:.2f}, {labels[1]} {late[1]:.2f}")
+    return out
 
 
 def build() -> str:
@@ -62,16 +83,13 @@ def build() -> str:
             lines.append(f"| {name} | {role} | {looked} | {preset} / {align} | {int(a.pairs)} | {_fmt(a.median_abs)} | "
                          f"{a.within_8:.2f} | {a.late_8:.2f} | {int(a.worst_late)} | {int(a.worst_early)} | "
                          f"{int(a.beyond_20)} | {modes} |")
-    lines += ["", "First version (v1, commit 6e5e4f0, `acc_auto_v1/`) against the final one (v2): forks that moved", ""]
-    for name in FILES:
-        old, new = RESULTS / "acc_auto_v1" / f"{name}.per_pair.csv", RESULTS / f"acc_auto_{name}" / "per_pair.csv"
-        if old.exists() and new.exists():
-            a, b = (pd.read_csv(p).query("preset == 'auto'").set_index("pair_id") for p in (old, new))
-            moved = a.index[a.tau_f != b.tau_f.reindex(a.index)]
-            within = [float((x.error.abs() <= 8).mean()) for x in (a, b)]
-            lines.append(f"- {name}: {len(moved)} of {len(a)} moved ("
-                         + ", ".join(f"pair {p}: {a.error[p]:+d} -> {b.error[p]:+d}" for p in moved)
-                         + f"); within 8 v1 {within[0]:.2f}, v2 {within[1]:.2f}")
+    lines += ["", "First version (v1, commit 6e5e4f0, `acc_auto_v1/`) against the second (v2): forks that moved", ""]
+    lines += _moved(lambda name: RESULTS / "acc_auto_v1" / f"{name}.per_pair.csv", ("v1", "v2"),
+                    lambda name: RESULTS / "acc_auto_v2" / f"{name}.per_pair.csv")
+    lines += ["", "The code before the start became the median of the first frames (v2, cb00c14, "
+              "`acc_auto_before_start/`, run on the same files) against now (v3): forks that moved", ""]
+    lines += _moved(lambda name: RESULTS / "acc_auto_before_start" / name / "per_pair.csv", ("v2", "v3"),
+                    lambda name: RESULTS / f"acc_auto_{name}" / "per_pair.csv")
     lines.append("")
     for name in FILES:
         rec = RESULTS / f"acc_auto_{name}" / "record.json"
