@@ -2,6 +2,10 @@
 detector with settings from the command line, print the accuracy summary. Use on development files only.
 
     .venv/bin/python scripts/dev/auto_dev.py outputs/ds/scripted_mixed_s0 --set quantile=0.95 false_alarm=0.05
+
+--trace PAIR prints that pair's per-frame normalized components, e and the CUSUM S around its detected and true
+forks; --partners COLS prints how far (in those observation columns, at frame 1) each success's null partner
+starts from it, for the start rule in use and for frame 0 alone (docs/fork_accuracy.md, session 20).
 """
 
 from __future__ import annotations
@@ -64,6 +68,8 @@ def main():
     ap.add_argument("--dir-cols", default="0,1,2,3,4,5")
     ap.add_argument("--misses", action="store_true")
     ap.add_argument("--space", default="state", choices=["state", "latent"])
+    ap.add_argument("--trace", type=int, nargs="*", default=[], metavar="PAIR")
+    ap.add_argument("--partners", default=None, metavar="COLS", help="e.g. 16,17,18 (the can position of Can)")
     args = ap.parse_args()
     settings = {}
     for kv in args.set:
@@ -81,6 +87,43 @@ def main():
             for pid, mode, tau, truth, fb in rows:
                 if abs(tau - truth) > 8:
                     print(f"    pair {pid} {mode} tau {tau} truth {truth} err {tau - truth} fallback {fb}")
+        data = load(root, args.space)
+        for pid in args.trace:
+            trace(data, cal, settings, pid, dir_cols)
+        if args.partners:
+            partners(data, settings, [int(c) for c in args.partners.split(",")], dir_cols)
+
+
+def trace(data, cal, settings, pid, dir_cols, disc_cols=(6,)):
+    from lerobot_fork.core.auto import AutoConfig, pair_components
+
+    cfg = AutoConfig(**settings)
+    (s, f), = [(s, f) for p, s, f in data["pairs"] if p == pid]
+    comp, lo, hi = pair_components(data["obs"][s], data["act"][s], data["obs"][f], data["act"][f], cal.obs_scale,
+                                   cal.act_scale, np.asarray(dir_cols), np.asarray(disc_cols), cfg.action_eps,
+                                   cfg.tolerance, cfg.discrete_tolerance, cfg.start_frames)
+    z = comp / np.where(cal.unit > 0, cal.unit, 1.0)
+    e, s_run, acc = z.max(1), np.zeros(len(z)), 0.0
+    for i in range(len(e)):
+        acc = max(0.0, acc + e[i] - 1.0)
+        s_run[i] = acc
+    rec = data["records"][f]
+    tau = next(r[2] for r in run(data, settings, dir_cols)[1] if r[0] == pid)
+    print(f"  pair {pid} ({rec.get('failure_mode')}): detected {tau}, command fork {rec['command_fork']}, "
+          f"height {cal.height:.2f}")
+    for i in range(max(0, min(tau, rec["command_fork"]) - 3), min(len(e), max(tau, rec["command_fork"]) + 6)):
+        print(f"    i {i:3d} e {e[i]:5.2f} S {s_run[i]:6.2f} | direction {z[i, 0]:4.2f} size {z[i, 1]:4.2f} "
+              f"command {z[i, 2]:4.2f} state {z[i, 3]:4.2f} | success frames {lo[i]}-{hi[i]}")
+
+
+def partners(data, settings, cols, dir_cols):
+    succ = sorted({s for _, s, _ in data["pairs"]})
+    at1 = np.stack([data["obs"][s][min(1, len(data["obs"][s]) - 1), cols] for s in succ])
+    for name, cfg in (("start rule in use", settings), ("frame 0 alone", {**settings, "start_frames": 1})):
+        cal = run(data, cfg, dir_cols)[0]
+        p = cal.extra["partners"]
+        print(f"  null partners ({name}): mean distance in columns {cols} at frame 1 "
+              f"{np.linalg.norm(at1 - at1[p], axis=1).mean():.4f}; CUSUM height {cal.height:.2f}")
 
 
 if __name__ == "__main__":
