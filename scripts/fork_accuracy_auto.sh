@@ -25,6 +25,10 @@ robomimic_obs() {  # name: its states replayed by robomimic's dataset_states_to_
   local src=outputs/gen/$1.hdf5 out=outputs/gen/$1_robomimic_obs.hdf5 ds=outputs/ds/$1_robomimic_obs
   if [ ! -d "$ds" ]; then
     if [ ! -f "$out" ]; then
+      if [ ! -f "$src" ]; then
+        echo "$ds is missing and so is $src, whose states it replays (unpack the committed dataset, see above)" >&2
+        exit 1
+      fi
       .venv/bin/python -m robomimic.scripts.dataset_states_to_obs --dataset "$src" --output_name "$(basename "$out")" \
         --done_mode 2 --copy_rewards --copy_dones > /dev/null 2>&1
       .venv/bin/python scripts/copy_fork_labels.py "$src" "$out"
