@@ -77,7 +77,8 @@ def main():
         settings[k] = float(v) if "." in v else int(v)
     dir_cols = tuple(int(c) for c in args.dir_cols.split(","))
     for root in args.roots:
-        cal, rows, out = run(load(root, args.space), settings, dir_cols=dir_cols)
+        data = load(root, args.space)
+        cal, rows, out = run(data, settings, dir_cols=dir_cols)
         print(root.name, cal.as_report())
         for m, d in out.items():
             print(f"  {m:10s} n={d['pairs']:3d} med={d['median_abs']:4.1f} w8={d['within_8']:.2f} "
@@ -87,15 +88,15 @@ def main():
             for pid, mode, tau, truth, fb in rows:
                 if abs(tau - truth) > 8:
                     print(f"    pair {pid} {mode} tau {tau} truth {truth} err {tau - truth} fallback {fb}")
-        data = load(root, args.space)
+        detected = {r[0]: r[2] for r in rows}
         for pid in args.trace:
-            trace(data, cal, settings, pid, dir_cols)
+            trace(data, cal, settings, pid, detected[pid], dir_cols)
         if args.partners:
-            partners(data, settings, [int(c) for c in args.partners.split(",")], dir_cols)
+            partners(data, cal, settings, [int(c) for c in args.partners.split(",")], dir_cols)
 
 
-def trace(data, cal, settings, pid, dir_cols, disc_cols=(6,)):
-    from lerobot_fork.core.auto import AutoConfig, pair_components
+def trace(data, cal, settings, pid, tau, dir_cols, disc_cols=(6,)):
+    from lerobot_fork.core.auto import AutoConfig, divergence, pair_components
 
     cfg = AutoConfig(**settings)
     (s, f), = [(s, f) for p, s, f in data["pairs"] if p == pid]
@@ -103,12 +104,11 @@ def trace(data, cal, settings, pid, dir_cols, disc_cols=(6,)):
                                    cal.act_scale, np.asarray(dir_cols), np.asarray(disc_cols), cfg.action_eps,
                                    cfg.tolerance, cfg.discrete_tolerance, cfg.start_frames)
     z = comp / np.where(cal.unit > 0, cal.unit, 1.0)
-    e, s_run, acc = z.max(1), np.zeros(len(z)), 0.0
+    e, s_run, acc = divergence(comp, cal.unit, cfg.smooth_width), np.zeros(len(z)), 0.0
     for i in range(len(e)):
         acc = max(0.0, acc + e[i] - 1.0)
         s_run[i] = acc
     rec = data["records"][f]
-    tau = next(r[2] for r in run(data, settings, dir_cols)[1] if r[0] == pid)
     print(f"  pair {pid} ({rec.get('failure_mode')}): detected {tau}, command fork {rec['command_fork']}, "
           f"height {cal.height:.2f}")
     for i in range(max(0, min(tau, rec["command_fork"]) - 3), min(len(e), max(tau, rec["command_fork"]) + 6)):
@@ -116,14 +116,14 @@ def trace(data, cal, settings, pid, dir_cols, disc_cols=(6,)):
               f"command {z[i, 2]:4.2f} state {z[i, 3]:4.2f} | success frames {lo[i]}-{hi[i]}")
 
 
-def partners(data, settings, cols, dir_cols):
+def partners(data, cal, settings, cols, dir_cols):
     succ = sorted({s for _, s, _ in data["pairs"]})
     at1 = np.stack([data["obs"][s][min(1, len(data["obs"][s]) - 1), cols] for s in succ])
-    for name, cfg in (("start rule in use", settings), ("frame 0 alone", {**settings, "start_frames": 1})):
-        cal = run(data, cfg, dir_cols)[0]
-        p = cal.extra["partners"]
+    frame0 = run(data, {**settings, "start_frames": 1}, dir_cols)[0]
+    for name, c in (("start rule in use", cal), ("frame 0 alone", frame0)):
+        p = c.extra["partners"]
         print(f"  null partners ({name}): mean distance in columns {cols} at frame 1 "
-              f"{np.linalg.norm(at1 - at1[p], axis=1).mean():.4f}; CUSUM height {cal.height:.2f}")
+              f"{np.linalg.norm(at1 - at1[p], axis=1).mean():.4f}; CUSUM height {c.height:.2f}")
 
 
 if __name__ == "__main__":

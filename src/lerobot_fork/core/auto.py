@@ -126,27 +126,37 @@ def start_state(x, k):
 
 
 @numba.njit(cache=True)
-def _segment_t(xf_i, xs, j, j1):
-    """Fraction t in [0, 1] along the success segment j -> j + 1 nearest to the failure frame (0 at the window's
-    last frame): the success between two of its frames, so that sampling does not look like divergence."""
-    if j >= j1:
+def segments(xs):
+    """Each frame's segment to the next, dx [T, D] (0 at the last frame), and its squared length den [T]."""
+    ts, dim = xs.shape
+    dx, den = np.zeros((ts, dim)), np.zeros(ts)
+    for j in range(ts - 1):
+        s = 0.0
+        for k in range(dim):
+            dx[j, k] = xs[j + 1, k] - xs[j, k]
+            s += dx[j, k] * dx[j, k]
+        den[j] = s
+    return dx, den
+
+
+@numba.njit(cache=True)
+def _segment_t(xf_i, xs_j, dx_j, den_j):
+    """Fraction t in [0, 1] along the success segment xs_j -> xs_j + dx_j nearest to the failure frame (0 for a
+    segment of length 0): the success between two of its frames, so that sampling does not look like divergence."""
+    if den_j <= 0.0:
         return 0.0
-    num, den = 0.0, 0.0
-    for k in range(xs.shape[1]):
-        d = xs[j + 1, k] - xs[j, k]
-        num += (xf_i[k] - xs[j, k]) * d
-        den += d * d
-    return min(max(num / den, 0.0), 1.0) if den > 0.0 else 0.0
+    num = 0.0
+    for k in range(xf_i.shape[0]):
+        num += (xf_i[k] - xs_j[k]) * dx_j[k]
+    return min(max(num / den_j, 0.0), 1.0)
 
 
 @numba.njit(cache=True)
 def success_tables(xs, as_, dir_cols):
     """What `window_components` reads of each success frame, computed once per success: its continuous actions
-    gathered (cs [T, C]), their norms (ns [T]) and unit vectors (us [T, C]), its segments to the next frame
-    (dx [T, D], squared lengths den [T]; 0 at the last frame)."""
-    ts, dim, nc = xs.shape[0], xs.shape[1], dir_cols.shape[0]
+    gathered (cs [T, C]), their norms (ns [T]) and unit vectors (us [T, C]), its `segments` (dx, den)."""
+    ts, nc = xs.shape[0], dir_cols.shape[0]
     cs, us, ns = np.empty((ts, nc)), np.zeros((ts, nc)), np.zeros(ts)
-    dx, den = np.zeros((ts, dim)), np.zeros(ts)
     for j in range(ts):
         s = 0.0
         for q in range(nc):
@@ -156,12 +166,7 @@ def success_tables(xs, as_, dir_cols):
         if ns[j] > 0.0:
             for q in range(nc):
                 us[j, q] = cs[j, q] / ns[j]
-        if j + 1 < ts:
-            s = 0.0
-            for k in range(dim):
-                dx[j, k] = xs[j + 1, k] - xs[j, k]
-                s += dx[j, k] * dx[j, k]
-            den[j] = s
+    dx, den = segments(xs)
     return cs, us, ns, dx, den
 
 
@@ -205,12 +210,7 @@ def window_components(xf_i, cf, uf, nf, xs, cs, us, ns, dx, den, off, j0, j1, ep
             size = max(size, abs(cf[q] - cs[j, q]))
         best_size = min(best_size, size)
         best_state = min(best_state, _state_within(xf_i, xs[j], dx[j], 0.0, off, best_state))
-        if j >= j1 or den[j] <= 0.0:
-            continue
-        num = 0.0
-        for k in range(xf_i.shape[0]):
-            num += (xf_i[k] - xs[j, k]) * dx[j, k]
-        t = min(max(num / den[j], 0.0), 1.0)
+        t = _segment_t(xf_i, xs[j], dx[j], den[j]) if j < j1 else 0.0
         if t <= 0.0:
             continue
         s = 0.0
@@ -255,9 +255,7 @@ def frame_components(xs, as_, xf_i, af_i, off, lo_i, hi_i, dir_cols, disc_cols, 
     d, size, st = window_components(xf_i, cf, uf, nf, xs[j0:j1 + 1], cs, us, ns, dx, den, off, 0, j1 - j0, eps,
                                     ca, ua)
     disc = command_disagreement(af_i, as_, lo_i - tol_disc, hi_i + tol_disc, disc_cols, span)
-    if nc == 0:
-        return 0.0, 0.0, disc, st
-    return d, size, disc, st
+    return d, size, disc, st  # without continuous columns, direction and size are 0
 
 
 @numba.njit(cache=True)
@@ -274,8 +272,7 @@ def components(xs, xf, as_, af_, lo, hi, dir_cols, disc_cols, eps, tol, tol_disc
         nf = _failure_action(af_[i], dir_cols, cf, uf)
         d, size, st = window_components(xf[i], cf, uf, nf, xs, cs, us, ns, dx, den, off, max(lo[i] - tol, 0),
                                         min(hi[i] + tol, ts - 1), eps, ca, ua)
-        if nc > 0:
-            out[i, 0], out[i, 1] = d, size
+        out[i, 0], out[i, 1] = d, size  # 0 without continuous columns
         out[i, 2] = command_disagreement(af_[i], as_, lo[i] - tol_disc, hi[i] + tol_disc, disc_cols, span)
         out[i, 3] = st
     return out
@@ -289,15 +286,16 @@ def column_differences(xs, xf, a_s, a_f, lo, hi, tol, start):
     units."""
     tf, ts, dim, adim = xf.shape[0], xs.shape[0], xs.shape[1], a_s.shape[1]
     off = start_state(xf, start) - start_state(xs, start)
+    dx, den = segments(xs)
     out = np.full((tf, dim + adim), np.inf)
     for i in range(tf):
         j0, j1 = max(lo[i] - tol, 0), min(hi[i] + tol, ts - 1)
         for j in range(j0, j1 + 1):
-            t_near = _segment_t(xf[i], xs, j, j1)
+            t_near = _segment_t(xf[i], xs[j], dx[j], den[j]) if j < j1 else 0.0
             jn = min(j + 1, ts - 1)
             for t in (0.0, t_near):
                 for k in range(dim):
-                    u = xf[i, k] - (xs[j, k] + t * (xs[jn, k] - xs[j, k]))
+                    u = xf[i, k] - (xs[j, k] + t * dx[j, k])
                     out[i, k] = min(out[i, k], min(abs(u), abs(u - off[k])))
                 for k in range(adim):
                     out[i, dim + k] = min(out[i, dim + k], abs(a_f[i, k] - (a_s[j, k] + t * (a_s[jn, k] - a_s[j, k]))))
