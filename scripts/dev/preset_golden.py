@@ -4,8 +4,9 @@ every signal array, on the bundled 12-pair sample and on planted pairs (core/syn
 tests/core/test_preset_golden.py compares today's detectors against it; the committed file was written by the
 code of commit 6f8f1e5 (before the detectors were split into one module each), except the `auto` entries,
 rewritten when auto learned to compare with the success between its frames (session 5) and again when its start
-became the median of its first frames (session 20, `--only auto`: no fork moved, the signals did); every other entry
-is still 6f8f1e5's:
+became the median of its first frames (session 20, `--only auto`: no fork moved, the signals did) and when it learned
+that a failure can rejoin the successes (session 21: only the config hashes moved); every other entry is still
+6f8f1e5's:
 
     .venv/bin/python scripts/dev/preset_golden.py tests/core/data/preset_golden.json [--only auto]
 """

@@ -131,6 +131,26 @@ def test_cusum_alarm_dates_the_excursion_start():
     assert cusum_alarm(e, 100.0) == (4, True)  # no alarm: the start of the highest excursion
 
 
+def test_an_excursion_restarts_after_the_failure_rejoined_the_null():
+    # a bump (frames 2-5) the failure comes back from, then the fork at 12, while S is still decaying from the bump
+    e = np.array([0.5, 0.5, 3.0, 3.0, 3.0, 2.0] + [0.5] * 6 + [4.0, 4.0, 4.0, 4.0])
+    assert cusum_alarm(e, 8.0) == (2, False)  # without the rule: dated to the bump
+    assert cusum_alarm(e, 8.0, 6) == (12, False)  # six frames back inside the null: rejoined, the fork is at 12
+    assert cusum_alarm(e, 8.0, 7) == (2, False)  # ... but not after a shorter stay
+    steady = np.array([0.5, 1.5, 2.0, 2.5, 3.0, 3.0, 3.0, 3.0])  # a fork that never goes back is dated as before
+    assert cusum_alarm(steady, 4.0, 1) == cusum_alarm(steady, 4.0) == (1, False)
+
+
+def test_rejoin_frames_follow_the_success_length():
+    pairs = planted_task(np.random.default_rng(5), pairs=10, noise=0.03)
+    successes = [(p[0], p[1]) for p in pairs]
+    cal = calibrate(successes, [0, 1, 2], [], AutoConfig(rejoin=0.1))
+    assert cal.rejoin_frames == max(1, round(0.1 * np.median([len(o) for o, _ in successes])))
+    assert calibrate(successes, [0, 1, 2], [], AutoConfig(rejoin=0.0)).rejoin_frames == 0
+    with pytest.raises(ForkError, match="rejoin"):
+        AutoConfig(rejoin=1.0)
+
+
 def test_calibration_height_bounds_the_null_alarm_rate():
     pairs = planted_task(np.random.default_rng(5), pairs=14, noise=0.03)
     for fa in (0.1, 0.2, 0.4):

@@ -30,7 +30,9 @@ Per pair (failure f against its success s):
 5. Detect: one-sided CUSUM S_i = max(0, S_(i-1) + e_i - 1). The height is the (1 - `false_alarm`) quantile of
    max_i S_i over the null pairs: at most that fraction of success-vs-success comparisons would be called
    forked. The fork is the first frame of the first excursion that reaches the height; no alarm: the first
-   frame of the highest excursion (fallback).
+   frame of the highest excursion (fallback). An excursion restarts where e leaves the null again after the
+   failure has been back inside it (e <= 1) for `rejoin` of the median success length: an earlier bump that
+   returned is not the fork, even while S is still decaying from it.
 """
 
 from __future__ import annotations
@@ -69,15 +71,16 @@ class AutoConfig(Knobs):
     smooth_width: int = 1  # centred moving average of e before the CUSUM
     min_prefix: int = 12  # a failure keeps max(min_prefix, tau_f) frames (clipped to its length)
     start_frames: int = 3  # an attempt's start (null partners, start offset): the median of its first frames
+    rejoin: float = 0.05  # back inside the null (e <= 1) for this share of the median success length: rejoined
 
     def __post_init__(self):
         if not 0.5 <= self.quantile < 1.0 or not 0.0 < self.false_alarm < 1.0:
             raise ForkError(f"quantile in [0.5, 1) and false_alarm in (0, 1) required, got {self.quantile}, "
                             f"{self.false_alarm}")
         if self.action_eps < 0 or self.tolerance < 0 or self.discrete_tolerance < 0 or self.smooth_width < 1 \
-                or self.min_prefix < 0 or self.start_frames < 1:
-            raise ForkError(f"action_eps, tolerances, min_prefix >= 0, smooth_width and start_frames >= 1 required: "
-                            f"{self}")
+                or self.min_prefix < 0 or self.start_frames < 1 or not 0.0 <= self.rejoin < 1.0:
+            raise ForkError(f"action_eps, tolerances, min_prefix >= 0, smooth_width and start_frames >= 1, rejoin in "
+                            f"[0, 1) required: {self}")
 
     detector = "auto"
     legacy = None  # hash = sha256 of every knob and the detector's name (knobs.py)
@@ -95,11 +98,12 @@ class Calibration:
     height: float  # CUSUM height
     null_pairs: int
     null_alarm_rate: float  # share of null pairs whose CUSUM reaches the height (<= false_alarm)
+    rejoin_frames: int = 0  # frames inside the null after which a failure has rejoined the successes (0: never)
     extra: dict = field(default_factory=dict, compare=False)
 
     def as_report(self) -> dict:
         return {"null_pairs": self.null_pairs, "null_alarm_rate": round(self.null_alarm_rate, 4),
-                "height": round(float(self.height), 4),
+                "height": round(float(self.height), 4), "rejoin_frames": self.rejoin_frames,
                 "units": {c: round(float(u), 6) for c, u in zip(COMPONENTS, self.unit)}}
 
 
@@ -324,16 +328,20 @@ def cusum_max(e):
 
 
 @numba.njit(cache=True)
-def cusum_alarm(e, height):
+def cusum_alarm(e, height, rejoin=0):
     """-> (first frame of the first excursion of S = max(0, S + e - 1) above height, False); without an alarm,
     (first frame of the excursion that got highest, True): the likeliest fork of a failure that never left the
-    successes' range for long (a single frame with the largest e when S never left 0)."""
+    successes' range for long (a single frame with the largest e when S never left 0). An excursion restarts
+    where e leaves the null again after `rejoin` (> 0) frames inside it (e <= 1): the failure had rejoined the
+    successes, and S had not yet decayed from an earlier bump."""
     s = 0.0
     start = 0
+    inside = 0  # frames in a row with e <= 1
     best, best_start = 0.0, int(np.argmax(e))
     for i in range(e.shape[0]):
-        if s == 0.0:
+        if s == 0.0 or (0 < rejoin <= inside and e[i] > 1.0):
             start = i
+        inside = inside + 1 if e[i] <= 1.0 else 0
         s = max(0.0, s + e[i] - 1.0)
         if s > height:
             return start, False
@@ -399,7 +407,8 @@ def calibrate(successes, dir_cols, disc_cols, config: AutoConfig = AutoConfig())
         unit[0] = unit[1] = 0.0
     maxima = np.array([cusum_max(divergence(c, unit, config.smooth_width)) for c in comps])
     height = max(float(np.quantile(maxima, 1.0 - config.false_alarm, method="higher")), 1.0)
-    return Calibration(obs_scale, act_scale, unit, height, len(obs), float(np.mean(maxima > height)),
+    rejoin = max(1, round(config.rejoin * float(np.median([len(o) for o in obs])))) if config.rejoin > 0 else 0
+    return Calibration(obs_scale, act_scale, unit, height, len(obs), float(np.mean(maxima > height)), rejoin,
                        {"partners": partner})
 
 
@@ -412,22 +421,23 @@ def detect(os_, as_, of_, af_, calibration: Calibration, dir_cols, disc_cols, co
                                    np.asarray(disc_cols, np.int64), config.action_eps, config.tolerance,
                                    config.discrete_tolerance, config.start_frames)
     e = divergence(comp, calibration.unit, config.smooth_width)
-    tau_f, fallback = cusum_alarm(e, calibration.height)
+    tau_f, fallback = cusum_alarm(e, calibration.height, calibration.rejoin_frames)
     if with_state:
         return int(tau_f), bool(fallback), e, lo, hi, comp[:, 3] / calibration.unit[3]
     return int(tau_f), bool(fallback), e, lo, hi
 
 
 @numba.njit(cache=True)
-def _mine_batch(obs_s, act_s, obs_f, act_f, off_s, off_f, obs_scale, act_scale, unit, height, dir_cols, disc_cols,
-                eps, tol, tol_disc, start, width, jmap_out, d_o_out, e_out, cand_out, tau_s, tau_f, fallback):
+def _mine_batch(obs_s, act_s, obs_f, act_f, off_s, off_f, obs_scale, act_scale, unit, height, rejoin, dir_cols,
+                disc_cols, eps, tol, tol_disc, start, width, jmap_out, d_o_out, e_out, cand_out, tau_s, tau_f,
+                fallback):
     """Every packed pair in one compiled loop (`mine_auto`): the success-axis signals and the fork of each."""
     for k in range(off_s.shape[0] - 1):
         a, b, c, d = off_s[k], off_s[k + 1], off_f[k], off_f[k + 1]
         comp, lo, hi = pair_components(obs_s[a:b], act_s[a:b], obs_f[c:d], act_f[c:d], obs_scale, act_scale,
                                        dir_cols, disc_cols, eps, tol, tol_disc, start)
         e = divergence(comp, unit, width)
-        t, fb = cusum_alarm(e, height)
+        t, fb = cusum_alarm(e, height, rejoin)
         jmap = jmap_out[a:b]
         jmap[:] = -1
         for i in range(d - c - 1, -1, -1):  # the first failure frame matched to each success frame
@@ -468,7 +478,7 @@ def mine_auto(pairs: Sequence, config: AutoConfig = AutoConfig(), pair_ids: Sequ
     tau_s, tau_f = np.zeros(len(ts), np.int64), np.zeros(len(ts), np.int64)
     fallback = np.zeros(len(ts), np.bool_)
     _mine_batch(*packed, off, off_f, calibration.obs_scale, calibration.act_scale, calibration.unit,
-                float(calibration.height), cont, disc, float(config.action_eps), int(config.tolerance),
+                float(calibration.height), int(calibration.rejoin_frames), cont, disc, float(config.action_eps), int(config.tolerance),
                 int(config.discrete_tolerance), int(config.start_frames), int(config.smooth_width), flat["jmap"],
                 flat["d_o"], flat["d_a"], flat["candidates"], tau_s, tau_f, fallback)
     flat["score_raw"][:] = flat["score"][:] = flat["d_a"]
