@@ -50,6 +50,10 @@ run scripted_mixed_s7 scripted 7 $SCRIPTED   # development
 # from this machine's s0
 robomimic_obs scripted_mixed_s0
 robomimic_obs scripted_mixed_s7
+# development since session 21 (new seeds, 100 mixed pairs each); the files it read are committed:
+# for s in 8 9; do tar -xJf scripts/dev/data/scripted_mixed_s$s.tar.xz -C outputs/ds; done
+run scripted_mixed_s8 scripted 8 $SCRIPTED   # development
+run scripted_mixed_s9 scripted 9 $SCRIPTED   # development
 run scripted_mixed_s2 scripted 2 $SCRIPTED   # test
 run scripted_mixed_s3 scripted 3 $SCRIPTED   # test
 run operator_mixed_s23 operator 23 $OPERATOR # test (second demonstrator family)

@@ -25,16 +25,18 @@ FILES = {
     "scripted_mixed_s7": ("development (new in session 19)", "many"),
     "scripted_mixed_s0_robomimic_obs": ("development (new in session 20: s0 with robomimic's observations)", "many"),
     "scripted_mixed_s7_robomimic_obs": ("development (new in session 20: s7 with robomimic's observations)", "many"),
-    "scripted_mixed_s2": ("test", "3 times (v1, v2, v3)"),
-    "scripted_mixed_s3": ("test", "3 times (v1, v2, v3)"),
+    "scripted_mixed_s8": ("development (new in session 21)", "twice (v3, v4)"),
+    "scripted_mixed_s9": ("development (new in session 21)", "twice (v3, v4)"),
+    "scripted_mixed_s2": ("test", "4 times (v1, v2, v3, v4)"),
+    "scripted_mixed_s3": ("test", "4 times (v1, v2, v3, v4)"),
     "operator_mixed_s23": ("test (second demonstrator family)",
-                           "3 times (v1, v2 on an earlier build of the file, sha256 659eeea0e45d..., lost; v3)"),
+                           "4 times (v1, v2 on an earlier build of the file, sha256 659eeea0e45d..., lost; v3, v4)"),
     "operator_mixed_s20": ("test (second demonstrator family, earlier operator version)", "twice (v1, v2)"),
-    "scripted_mixed_s6": ("test (control: the same pairs, the generator's own observations)", "twice (v2, v3)"),
+    "scripted_mixed_s6": ("test (control: the same pairs, the generator's own observations)", "3 times (v2-v4)"),
     "scripted_mixed_s6_robomimic_obs": ("test (observations from robomimic's dataset_states_to_obs.py)",
-                                        "twice (v2, v3)"),
-    "scripted_img_s4_state": ("test (rendered pairs, state space)", "twice (v2, v3)"),
-    "scripted_img_s4_latent": ("test (rendered pairs, random_conv latents)", "twice (v2, v3)"),
+                                        "3 times (v2-v4)"),
+    "scripted_img_s4_state": ("test (rendered pairs, state space)", "3 times (v2-v4)"),
+    "scripted_img_s4_latent": ("test (rendered pairs, random_conv latents)", "3 times (v2-v4)"),
 }
 ROWS = (("auto", "dtw"), ("action_cusum_can", "dtw"), ("action_onset_can", "dtw"), ("paper", "time"))
 
@@ -89,6 +91,10 @@ def build() -> str:
     lines += ["", "The code before the start became the median of the first frames (v2, cb00c14, "
               "`acc_auto_before_start/`, run on the same files) against now (v3): forks that moved", ""]
     lines += _moved(lambda name: RESULTS / "acc_auto_before_start" / name / "per_pair.csv", ("v2", "v3"),
+                    lambda name: RESULTS / "acc_auto_v3" / f"{name}.per_pair.csv")
+    lines += ["", "Before an excursion could restart after the failure rejoined the successes (v3, c51f600, "
+              "`acc_auto_v3/`) against now (v4): forks that moved", ""]
+    lines += _moved(lambda name: RESULTS / "acc_auto_v3" / f"{name}.per_pair.csv", ("v3", "v4"),
                     lambda name: RESULTS / f"acc_auto_{name}" / "per_pair.csv")
     lines.append("")
     for name in FILES:
