@@ -202,6 +202,30 @@ def test_env_from_1_4_args_is_seeded_and_maps_observations(tmp_path):
         env.close()
 
 
+def test_a_perturbed_start_moves_only_the_arm_the_same_way_for_a_seed(tmp_path):
+    (tmp_path / "args.json").write_text(json.dumps(env_args_1_4()))
+    cfg = RobosuiteCanEnvConfig(env_args_path=str(tmp_path / "args.json"), episode_length=5)
+    nominal, perturbed = cfg.make_env(), RobosuiteCanEnvConfig(**{**vars(cfg), "init_perturbation": 0.05}).make_env()
+    try:
+        a, b = nominal.reset(seed=3)[0], perturbed.reset(seed=3)[0]
+        again = perturbed.reset(seed=3)[0]
+        assert np.array_equal(b["agent_pos"], again["agent_pos"])  # drawn from the seed alone
+        assert np.linalg.norm(b["agent_pos"][:3] - a["agent_pos"][:3]) > 0.02  # the eef starts elsewhere
+        assert np.array_equal(a["environment_state"][7:], b["environment_state"][7:])  # the can did not move
+        # its object-to-eef half is fresh: read again from the perturbed state, the same
+        assert np.allclose(again["environment_state"], lowdim_obs(perturbed.env)["object"], atol=1e-6)
+        assert not np.allclose(a["environment_state"][:7], b["environment_state"][:7], atol=1e-3)
+        obs = perturbed.step(np.zeros(7))[0]  # the controller holds the perturbed pose, not the old goal
+        assert np.linalg.norm(obs["agent_pos"][:3] - b["agent_pos"][:3]) < 0.005
+        init = nominal.sim_state()
+        assert np.array_equal(perturbed.reset(seed=3, options={"init_state": init})[0]["agent_pos"], a["agent_pos"])
+    finally:
+        nominal.close()
+        perturbed.close()
+    with pytest.raises(ForkError, match="init_perturbation"):
+        RobosuiteCanEnv(init_perturbation=-1.0)
+
+
 @pytest.mark.slow
 def test_success_is_detected_on_a_scripted_demo_and_its_replays():
     from lerobot_fork.rollout import rollout_episode

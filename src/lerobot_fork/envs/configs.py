@@ -34,6 +34,9 @@ class RobosuiteCanEnvConfig(EnvConfig):
     render_camera: str | None = None
     # Rendered frame size (square) when render_camera is set.
     render_size: int = 128
+    # Std (radians) of a seeded perturbation of each arm joint at a seeded reset: starts outside the
+    # demonstrations' (robosuite's own init noise is 0.02). 0: robosuite's start.
+    init_perturbation: float = 0.0
     # Runtime fork monitor (lerobot_fork.monitor): a library folder (`lerobot-fork monitor-build`); None: off.
     # `lerobot-fork eval --monitor.library=DIR` sets it.
     monitor_library: str | None = None
@@ -72,6 +75,7 @@ class RobosuiteCanEnvConfig(EnvConfig):
             "recompute_obs": self.recompute_obs,
             "render_camera": self.render_camera,
             "render_size": self.render_size,
+            "init_perturbation": self.init_perturbation,
         }
 
     def make_env(self) -> gym.Env:

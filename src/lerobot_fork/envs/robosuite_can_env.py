@@ -14,7 +14,10 @@ the episode terminates on success and is truncated at the horizon (400).
 
 Initial states: `reset(seed=s)` seeds robosuite's placement sampler and robot init noise (numpy's global
 RNG, restored afterwards), so a seed always gives the same can placement; `reset(options={"init_state": x})`
-sets a stored flattened simulator state instead (a dataset episode's first state).
+sets a stored flattened simulator state instead (a dataset episode's first state). `init_perturbation` > 0
+perturbs a seeded start: each arm joint moves by Gaussian noise of that std (radians, drawn from the seed alone,
+so every policy gets the same perturbed starts), an initial state outside the demonstrations' (robosuite's own
+init noise is 0.02 rad; issue 15's "perturbed initial states").
 """
 
 from __future__ import annotations
@@ -107,8 +110,12 @@ class RobosuiteCanEnv(gym.Env):
         render_camera: str | None = None,
         render_size: int = 128,
         render_mode: str = "rgb_array",
+        init_perturbation: float = 0.0,
     ):
         super().__init__()
+        if not init_perturbation >= 0.0:
+            raise ForkError(f"init_perturbation must be >= 0 (radians), got {init_perturbation}")
+        self.init_perturbation = float(init_perturbation)
         self.horizon, self.terminate_on_success = horizon, terminate_on_success
         self.recompute_obs = recompute_obs
         self.render_camera, self.render_mode = render_camera, render_mode
@@ -143,7 +150,12 @@ class RobosuiteCanEnv(gym.Env):
             finally:
                 np.random.set_state(saved)
         init_state = (options or {}).get("init_state")
-        raw = reset_to(self.env, np.asarray(init_state)) if init_state is not None else self._observe()
+        if init_state is not None:
+            raw = reset_to(self.env, np.asarray(init_state))
+        elif seed is not None and self.init_perturbation > 0.0:
+            raw = self._perturb_arm(seed)
+        else:
+            raw = self._observe()
         self._raw_obs, self._t = raw, 0
         return dataset_observation(raw), {"is_success": False}
 
@@ -158,6 +170,20 @@ class RobosuiteCanEnv(gym.Env):
         terminated = bool(success and self.terminate_on_success)
         truncated = bool(not terminated and self._t >= self.horizon)
         return dataset_observation(raw), float(reward), terminated, truncated, {"is_success": success}
+
+    def _perturb_arm(self, seed: int) -> dict:
+        """Move each arm joint by N(0, init_perturbation) drawn from the seed; fresh observations."""
+        robot = self.env.robots[0]
+        joints = np.asarray(robot._ref_joint_pos_indexes)
+        noise = np.random.default_rng([seed, 15]).normal(0.0, self.init_perturbation, len(joints))
+        self.env.sim.data.qpos[joints] += noise
+        self.env.sim.data.qvel[robot._ref_joint_vel_indexes] = 0.0
+        self.env.sim.forward()
+        arm = robot.part_controllers[robot.arms[0]]  # its goal is where the arm was: reset it to where it is
+        arm.update(force=True)
+        arm.reset_goal(arm._goal_update_mode)
+        self.env._get_observations(force_update=True)  # the object-to-eef sensors read the previous update's pose
+        return self._observe()
 
     def _observe(self) -> dict:
         """Observations computed from the current simulator state (as robomimic's `reset_to` returns)."""
