@@ -58,7 +58,9 @@ def results_md(folder: Path) -> str:
         f"{', '.join(map(str, cfg['split_seeds']))} (sweep `{cfg['sweep']}`); test seeds {cfg['test_seeds'][0]}.."
         f"{cfg['test_seeds'][0] + cfg['test_seeds'][1] - 1}, calibration seeds {cfg['calibration_seeds'][0]}.."
         f"{cfg['calibration_seeds'][0] + cfg['calibration_seeds'][1] - 1}; alpha {cfg['alpha']}, baseline window "
-        f"{cfg['window']} steps; library from {cfg['library_method']}'s truncation table. Code "
+        f"{cfg['window']} steps; library from {cfg['library_method']}'s truncation table"
+        + (f"; test starts perturbed (arm joints, std {cfg['test_perturbation']} rad)"
+           if cfg.get("test_perturbation") else "") + ". Code "
         f"{str(rev['git_commit'])[:10]} (dirty {rev['dirty']})."),
         "Detectors on the test rollouts" + (" (split seeds pooled, each at its split's threshold)" if len(pooled)
                                             else "") + ":\n\n" + _table(head, COLUMNS[1:] if len(pooled) else COLUMNS),

@@ -84,6 +84,26 @@ def test_the_protocol_records_every_detector_on_the_same_rollouts_and_reports_fr
         run_eval(MonitorEvalConfig(**{**cfg.__dict__, "alpha": 0.3}), log=lambda *_: None)
 
 
+@pytest.mark.slow
+def test_perturbed_test_starts_leave_the_calibration_rollouts_as_they_were(tmp_path):
+    from lerobot_fork.datasets.robomimic_convert import convert_robomimic
+    from lerobot_fork.experiments.monitor_eval import record_rollouts
+
+    root = tmp_path / "sample"
+    convert_robomimic(CAN_PAIRED_SAMPLE, "local/can_sample", root)
+    sweep = tmp_path / "sweep"
+    _fake_sweep(root, sweep, ("BC-all", "CoP-prefix"))
+    base = dict(sweep=str(sweep), repo_id="local/can_sample", root=str(root), train_pairs=3, methods=("BC-all",),
+                test_seeds=(10, 1), calibration_seeds=(20, 1), horizon=3, workers=1)
+    nominal = np.load(record_rollouts(MonitorEvalConfig(**base, out=str(tmp_path / "a")), 0, "BC-all", log=print))
+    perturbed = np.load(record_rollouts(MonitorEvalConfig(**base, out=str(tmp_path / "b"), test_perturbation=0.05), 0,
+                                        "BC-all", log=print))
+    np.testing.assert_array_equal(nominal["20/obs/agent_pos"], perturbed["20/obs/agent_pos"])  # calibration
+    assert np.linalg.norm(nominal["10/obs/agent_pos"][0, :3] - perturbed["10/obs/agent_pos"][0, :3]) > 0.02  # test
+    np.testing.assert_array_equal(nominal["10/obs/environment_state"][0, 7:],
+                                  perturbed["10/obs/environment_state"][0, 7:])  # the same can placement
+
+
 def test_the_privileged_reference_counts_steps_until_the_can_is_first_lifted():
     from lerobot_fork.experiments.failure_modes import LIFT
 

@@ -68,6 +68,9 @@ class MonitorEvalConfig:
     horizon: int = 400
     workers: int = 2
     rnd: RNDConfig = field(default_factory=RNDConfig)
+    # std (radians) of the seeded arm-joint perturbation of the test starts (RobosuiteCanEnvConfig.init_perturbation):
+    # failures from perturbed initial states; the calibration rollouts keep robosuite's starts. 0: none.
+    test_perturbation: float = 0.0
 
     def seeds(self, which: str) -> list[int]:
         first, count = self.calibration_seeds if which == "calibration" else self.test_seeds
@@ -100,7 +103,14 @@ def record_rollouts(cfg: MonitorEvalConfig, seed: int, method: str, log=print) -
     seeds = cfg.seeds("calibration") + cfg.seeds("test")
     env_cfg = RobosuiteCanEnvConfig(env_args_path=str(cfg.root), episode_length=cfg.horizon)
     t = time.perf_counter()
-    out = run_rollouts(policy_path(cfg, seed, method), seeds, env_cfg=env_cfg, n_workers=cfg.workers, record=True)
+    policy = policy_path(cfg, seed, method)
+    if cfg.test_perturbation > 0:
+        test_cfg = RobosuiteCanEnvConfig(env_args_path=str(cfg.root), episode_length=cfg.horizon,
+                                         init_perturbation=cfg.test_perturbation)
+        out = [*run_rollouts(policy, cfg.seeds("calibration"), env_cfg=env_cfg, n_workers=cfg.workers, record=True),
+               *run_rollouts(policy, cfg.seeds("test"), env_cfg=test_cfg, n_workers=cfg.workers, record=True)]
+    else:
+        out = run_rollouts(policy, seeds, env_cfg=env_cfg, n_workers=cfg.workers, record=True)
     arrays = {}
     for result, trace in out:
         key = str(result.seed)
@@ -221,6 +231,8 @@ def run_eval(cfg: MonitorEvalConfig, log=print) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     saved = out / "config.json"
     config = json.loads(json.dumps(asdict(cfg)))
+    if not cfg.test_perturbation:
+        config.pop("test_perturbation")  # folders started before the option existed resume as they were
     if saved.is_file() and json.loads(saved.read_text()) != config:
         raise ForkError("this folder was started with another config; use a new --out", file=saved)
     saved.write_text(json.dumps(config, indent=1))
