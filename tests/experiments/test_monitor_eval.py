@@ -93,8 +93,8 @@ def test_perturbed_test_starts_leave_the_calibration_rollouts_as_they_were(tmp_p
     convert_robomimic(CAN_PAIRED_SAMPLE, "local/can_sample", root)
     sweep = tmp_path / "sweep"
     _fake_sweep(root, sweep, ("BC-all", "CoP-prefix"))
-    base = dict(sweep=str(sweep), repo_id="local/can_sample", root=str(root), train_pairs=3, methods=("BC-all",),
-                test_seeds=(10, 1), calibration_seeds=(20, 1), horizon=3, workers=1)
+    base = {"sweep": str(sweep), "repo_id": "local/can_sample", "root": str(root), "train_pairs": 3,
+            "methods": ("BC-all",), "test_seeds": (10, 1), "calibration_seeds": (20, 1), "horizon": 3, "workers": 1}
     nominal = np.load(record_rollouts(MonitorEvalConfig(**base, out=str(tmp_path / "a")), 0, "BC-all", log=print))
     perturbed = np.load(record_rollouts(MonitorEvalConfig(**base, out=str(tmp_path / "b"), test_perturbation=0.05), 0,
                                         "BC-all", log=print))
