@@ -33,14 +33,20 @@ def _fake_sweep(root: Path, sweep: Path, methods) -> None:
            CurateConfig(rule="cop_prefix", train_pairs=(0, 1, 2), seed=0), report=False, progress=False)
 
 
-@pytest.mark.slow
-def test_the_protocol_records_every_detector_on_the_same_rollouts_and_reports_from_the_records(tmp_path):
+def _sample_sweep(tmp_path: Path) -> tuple[Path, Path]:
+    """The bundled sample converted, and a fake sweep of two untrained policies over it -> (root, sweep)."""
     from lerobot_fork.datasets.robomimic_convert import convert_robomimic
 
     root = tmp_path / "sample"
     convert_robomimic(CAN_PAIRED_SAMPLE, "local/can_sample", root)
     sweep = tmp_path / "sweep"
     _fake_sweep(root, sweep, ("BC-all", "CoP-prefix"))
+    return root, sweep
+
+
+@pytest.mark.slow
+def test_the_protocol_records_every_detector_on_the_same_rollouts_and_reports_from_the_records(tmp_path):
+    root, sweep = _sample_sweep(tmp_path)
     cfg = MonitorEvalConfig(sweep=str(sweep), repo_id="local/can_sample", root=str(root), out=str(tmp_path / "ev"),
                             train_pairs=3, methods=("BC-all", "CoP-prefix"), test_seeds=(10, 3),
                             calibration_seeds=(20, 2), alpha=0.2, horizon=12, workers=1)
@@ -86,13 +92,9 @@ def test_the_protocol_records_every_detector_on_the_same_rollouts_and_reports_fr
 
 @pytest.mark.slow
 def test_perturbed_test_starts_leave_the_calibration_rollouts_as_they_were(tmp_path):
-    from lerobot_fork.datasets.robomimic_convert import convert_robomimic
     from lerobot_fork.experiments.monitor_eval import record_rollouts
 
-    root = tmp_path / "sample"
-    convert_robomimic(CAN_PAIRED_SAMPLE, "local/can_sample", root)
-    sweep = tmp_path / "sweep"
-    _fake_sweep(root, sweep, ("BC-all", "CoP-prefix"))
+    root, sweep = _sample_sweep(tmp_path)
     base = {"sweep": str(sweep), "repo_id": "local/can_sample", "root": str(root), "train_pairs": 3,
             "methods": ("BC-all",), "test_seeds": (10, 1), "calibration_seeds": (20, 1), "horizon": 3, "workers": 1}
     nominal = np.load(record_rollouts(MonitorEvalConfig(**base, out=str(tmp_path / "a")), 0, "BC-all", log=print))
