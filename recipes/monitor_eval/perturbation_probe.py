@@ -2,7 +2,7 @@
 of failures): each policy rolled out from the same seeded starts with every arm joint perturbed by N(0, std)
 (RobosuiteCanEnvConfig.init_perturbation, drawn from the seed), per std. Writes OUT/perturbation_probe.csv,
 OUT/record.json (the settings and the code revision when the run started) and OUT/perturbation_probe.md (from those
-two alone; `--render` rebuilds it).
+two alone; `--render` rebuilds it, `--check` exits 1 when the committed table differs from the rebuilt one).
 
     python recipes/monitor_eval/perturbation_probe.py --sweep outputs/sweep_data_eff_m2 --root outputs/ds/operator_mixed_s23 \\
         --methods BC-all CoP-prefix --stds 0 0.05 0.1 --seeds 200000 24 --out recipes/monitor_eval/results/<folder>
@@ -36,7 +36,10 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", required=True, type=Path)
     ap.add_argument("--render", action="store_true", help="only rebuild the table from OUT's records")
+    ap.add_argument("--check", action="store_true", help="exit 1 if OUT's table differs from its records' table")
     args = ap.parse_args(argv)
+    if args.check:
+        return int((args.out / "perturbation_probe.md").read_text() != table(args.out))
     if args.render:
         return render(args.out)
     seeds = list(range(args.seeds[0], args.seeds[0] + args.seeds[1]))
@@ -60,6 +63,13 @@ def main(argv=None) -> int:
 
 
 def render(out: Path) -> int:
+    text = table(out)
+    (out / "perturbation_probe.md").write_text(text)
+    print(text, end="")
+    return 0
+
+
+def table(out: Path) -> str:
     df = pd.read_csv(out / "perturbation_probe.csv")
     record = json.loads((out / "record.json").read_text())
     cfg, rev = record["settings"], record["code_revision"]
@@ -73,9 +83,7 @@ def render(out: Path) -> int:
              "| method | " + " | ".join(f"std {c:g}" for c in table.columns) + " |",
              "|---|" + "---|" * len(table.columns)]
     lines += [f"| {m} | " + " | ".join(f"{v:.3f}" for v in table.loc[m]) + " |" for m in table.index]
-    (out / "perturbation_probe.md").write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
-    return 0
+    return "\n".join(lines) + "\n"
 
 
 if __name__ == "__main__":

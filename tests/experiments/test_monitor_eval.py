@@ -144,6 +144,10 @@ def test_every_committed_monitor_results_folder_matches_its_records():
     folders = sorted((REPO / "recipes" / "monitor_eval" / "results").glob("*/"))
     assert folders
     for folder in folders:
-        done = subprocess.run([sys.executable, str(REPO / "recipes" / "monitor_eval" / "report.py"), str(folder),
-                               "--check"], capture_output=True, text=True)
+        if (folder / "perturbation_probe.csv").is_file():  # perturbation_probe.py's folders: their own table
+            cmd = ["perturbation_probe.py", "--sweep", "-", "--root", "-", "--out", str(folder), "--check"]
+        else:
+            cmd = ["report.py", str(folder), "--check"]
+        done = subprocess.run([sys.executable, str(REPO / "recipes" / "monitor_eval" / cmd[0]), *cmd[1:]],
+                              capture_output=True, text=True)
         assert done.returncode == 0, (folder, done.stdout, done.stderr)
