@@ -19,14 +19,15 @@ import numpy as np
 import pandas as pd
 
 from lerobot_fork.envs.configs import RobosuiteCanEnvConfig
+from lerobot_fork.experiments.monitor_eval import MonitorEvalConfig, policy_path
 from lerobot_fork.provenance import code_revision
 from lerobot_fork.rollout import run_rollouts
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sweep", required=True, type=Path)
-    ap.add_argument("--root", required=True, help="the sweep's source dataset (its env_args)")
+    ap.add_argument("--sweep", type=Path, help="closed-loop sweep folder (required for a run)")
+    ap.add_argument("--root", help="the sweep's source dataset, its env_args (required for a run)")
     ap.add_argument("--split-seed", type=int, default=0)
     ap.add_argument("--train-pairs", type=int, default=50)
     ap.add_argument("--methods", nargs="+", default=["BC-all", "CoP-prefix"])
@@ -42,13 +43,17 @@ def main(argv=None) -> int:
         return int((args.out / "perturbation_probe.md").read_text() != table(args.out))
     if args.render:
         return render(args.out)
+    if args.sweep is None or args.root is None:
+        ap.error("--sweep and --root are required for a run")
     seeds = list(range(args.seeds[0], args.seeds[0] + args.seeds[1]))
-    record = {"settings": {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items() if k != "render"},
+    record = {"settings": {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()
+                           if k not in ("render", "check")},
               "code_revision": code_revision()}
+    sweep = MonitorEvalConfig(sweep=str(args.sweep), repo_id="", root=args.root, out=str(args.out),
+                              train_pairs=args.train_pairs)
     rows = []
     for method in args.methods:
-        ck = (args.sweep / "runs" / f"n{args.train_pairs}_s{args.split_seed}_{method}" / "train" / "checkpoints" / "last"
-              / "pretrained_model")
+        ck = policy_path(sweep, args.split_seed, method)  # the run's last checkpoint, as the monitor eval reads it
         for std in args.stds:
             t = time.perf_counter()
             env_cfg = RobosuiteCanEnvConfig(env_args_path=args.root, episode_length=args.horizon, init_perturbation=std)

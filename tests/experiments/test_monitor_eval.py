@@ -145,7 +145,7 @@ def test_every_committed_monitor_results_folder_matches_its_records():
     assert folders
     for folder in folders:
         if (folder / "perturbation_probe.csv").is_file():  # perturbation_probe.py's folders: their own table
-            cmd = ["perturbation_probe.py", "--sweep", "-", "--root", "-", "--out", str(folder), "--check"]
+            cmd = ["perturbation_probe.py", "--out", str(folder), "--check"]
         else:
             cmd = ["report.py", str(folder), "--check"]
         done = subprocess.run([sys.executable, str(REPO / "recipes" / "monitor_eval" / cmd[0]), *cmd[1:]],

@@ -25,7 +25,7 @@ from __future__ import annotations
 import json
 import os
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -105,8 +105,7 @@ def record_rollouts(cfg: MonitorEvalConfig, seed: int, method: str, log=print) -
     t = time.perf_counter()
     policy = policy_path(cfg, seed, method)
     if cfg.test_perturbation > 0:
-        test_cfg = RobosuiteCanEnvConfig(env_args_path=str(cfg.root), episode_length=cfg.horizon,
-                                         init_perturbation=cfg.test_perturbation)
+        test_cfg = replace(env_cfg, init_perturbation=cfg.test_perturbation)
         out = [*run_rollouts(policy, cfg.seeds("calibration"), env_cfg=env_cfg, n_workers=cfg.workers, record=True),
                *run_rollouts(policy, cfg.seeds("test"), env_cfg=test_cfg, n_workers=cfg.workers, record=True)]
     else:
