@@ -59,8 +59,8 @@ def results_md(folder: Path) -> str:
         f"{cfg['test_seeds'][0] + cfg['test_seeds'][1] - 1}, calibration seeds {cfg['calibration_seeds'][0]}.."
         f"{cfg['calibration_seeds'][0] + cfg['calibration_seeds'][1] - 1}; alpha {cfg['alpha']}, baseline window "
         f"{cfg['window']} steps; library from {cfg['library_method']}'s truncation table"
-        + (f"; test starts perturbed (arm joints, std {cfg['test_perturbation']} rad)"
-           if cfg.get("test_perturbation") else "") + ". Code "
+        + "".join(f"; {which} starts perturbed (arm joints, std {cfg[f'{which}_perturbation']} rad)"
+                  for which in ("test", "calibration") if cfg.get(f"{which}_perturbation")) + ". Code "
         f"{str(rev['git_commit'])[:10]} (dirty {rev['dirty']})."),
         "Detectors on the test rollouts" + (" (split seeds pooled, each at its split's threshold)" if len(pooled)
                                             else "") + ":\n\n" + _table(head, COLUMNS[1:] if len(pooled) else COLUMNS),

@@ -31,12 +31,15 @@ def main(argv=None) -> int:
     ap.add_argument("--horizon", type=int, default=400)
     ap.add_argument("--test-perturbation", type=float, default=0.0,
                     help="std (rad) of the seeded arm-joint perturbation of the test starts (0: none)")
+    ap.add_argument("--calibration-perturbation", type=float, default=0.0,
+                    help="the same for the calibration starts (0: none)")
     a = ap.parse_args(argv)
     cfg = MonitorEvalConfig(sweep=a.sweep, repo_id=a.repo_id, root=a.root, out=a.out, train_pairs=a.train_pairs,
                             split_seeds=tuple(a.split_seeds), methods=tuple(a.methods),
                             test_seeds=tuple(a.test_seeds), calibration_seeds=tuple(a.calibration_seeds),
                             alpha=a.alpha, step_cap=a.step_cap, workers=a.workers, horizon=a.horizon,
-                            test_perturbation=a.test_perturbation)
+                            test_perturbation=a.test_perturbation,
+                            calibration_perturbation=a.calibration_perturbation)
     out = run_eval(cfg)
     print(f"records in {out}; tables and plots: python recipes/monitor_eval/report.py {out}")
     return 0

@@ -91,7 +91,7 @@ def test_the_protocol_records_every_detector_on_the_same_rollouts_and_reports_fr
 
 
 @pytest.mark.slow
-def test_perturbed_test_starts_leave_the_calibration_rollouts_as_they_were(tmp_path):
+def test_perturbed_starts_move_only_the_set_they_are_asked_for(tmp_path):
     from lerobot_fork.experiments.monitor_eval import record_rollouts
 
     root, sweep = _sample_sweep(tmp_path)
@@ -104,6 +104,10 @@ def test_perturbed_test_starts_leave_the_calibration_rollouts_as_they_were(tmp_p
     assert np.linalg.norm(nominal["10/obs/agent_pos"][0, :3] - perturbed["10/obs/agent_pos"][0, :3]) > 0.02  # test
     np.testing.assert_array_equal(nominal["10/obs/environment_state"][0, 7:],
                                   perturbed["10/obs/environment_state"][0, 7:])  # the same can placement
+    both = np.load(record_rollouts(MonitorEvalConfig(**base, out=str(tmp_path / "c"), test_perturbation=0.05,
+                                                     calibration_perturbation=0.05), 0, "BC-all", log=print))
+    np.testing.assert_array_equal(both["10/obs/agent_pos"], perturbed["10/obs/agent_pos"])  # test: as before
+    assert np.linalg.norm(nominal["20/obs/agent_pos"][0, :3] - both["20/obs/agent_pos"][0, :3]) > 0.02  # calibration
 
 
 def test_the_privileged_reference_counts_steps_until_the_can_is_first_lifted():

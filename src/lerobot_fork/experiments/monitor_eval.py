@@ -69,8 +69,11 @@ class MonitorEvalConfig:
     workers: int = 2
     rnd: RNDConfig = field(default_factory=RNDConfig)
     # std (radians) of the seeded arm-joint perturbation of the test starts (RobosuiteCanEnvConfig.init_perturbation):
-    # failures from perturbed initial states; the calibration rollouts keep robosuite's starts. 0: none.
+    # failures from perturbed initial states. 0: none (robosuite's starts).
     test_perturbation: float = 0.0
+    # the same for the calibration starts: a conformal threshold bounds false alarms only on starts drawn like its
+    # calibration's, so perturbed test starts want perturbed calibration starts (the draws differ: other seeds).
+    calibration_perturbation: float = 0.0
 
     def seeds(self, which: str) -> list[int]:
         first, count = self.calibration_seeds if which == "calibration" else self.test_seeds
@@ -104,12 +107,13 @@ def record_rollouts(cfg: MonitorEvalConfig, seed: int, method: str, log=print) -
     env_cfg = RobosuiteCanEnvConfig(env_args_path=str(cfg.root), episode_length=cfg.horizon)
     t = time.perf_counter()
     policy = policy_path(cfg, seed, method)
-    if cfg.test_perturbation > 0:
-        test_cfg = replace(env_cfg, init_perturbation=cfg.test_perturbation)
-        out = [*run_rollouts(policy, cfg.seeds("calibration"), env_cfg=env_cfg, n_workers=cfg.workers, record=True),
-               *run_rollouts(policy, cfg.seeds("test"), env_cfg=test_cfg, n_workers=cfg.workers, record=True)]
+    if cfg.test_perturbation != cfg.calibration_perturbation:
+        out = [r for which, std in (("calibration", cfg.calibration_perturbation), ("test", cfg.test_perturbation))
+               for r in run_rollouts(policy, cfg.seeds(which), env_cfg=replace(env_cfg, init_perturbation=std),
+                                     n_workers=cfg.workers, record=True)]
     else:
-        out = run_rollouts(policy, seeds, env_cfg=env_cfg, n_workers=cfg.workers, record=True)
+        out = run_rollouts(policy, seeds, env_cfg=replace(env_cfg, init_perturbation=cfg.test_perturbation),
+                           n_workers=cfg.workers, record=True)
     arrays = {}
     for result, trace in out:
         key = str(result.seed)
@@ -230,8 +234,9 @@ def run_eval(cfg: MonitorEvalConfig, log=print) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     saved = out / "config.json"
     config = json.loads(json.dumps(asdict(cfg)))
-    if not cfg.test_perturbation:
-        config.pop("test_perturbation")  # folders started before the option existed resume as they were
+    for key in ("test_perturbation", "calibration_perturbation"):
+        if not config[key]:
+            config.pop(key)  # folders started before the option existed resume as they were
     if saved.is_file() and json.loads(saved.read_text()) != config:
         raise ForkError("this folder was started with another config; use a new --out", file=saved)
     saved.write_text(json.dumps(config, indent=1))
