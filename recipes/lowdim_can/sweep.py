@@ -64,6 +64,10 @@ def main(argv=None):
     ap.add_argument("--split-seeds", nargs="+", type=int)
     ap.add_argument("--steps", type=int, help="override the preset's training steps")
     ap.add_argument("--curve-points", type=int, help="override the preset's learning-curve checkpoints")
+    ap.add_argument("--curve-methods", nargs="+", choices=list(METHOD_RULES),
+                    help="methods with a learning curve (on the first split seed; default: the preset's)")
+    ap.add_argument("--keep-checkpoints", action="store_true",
+                    help="keep the learning curve's checkpoints (early-checkpoint policies for the monitor)")
     ap.add_argument("--fork-preset", help="fork-miner preset of the CoP-derived methods (default: the preset's)")
     ap.add_argument("--align", choices=["time", "dtw"], help="alignment of that preset (default: time)")
     ap.add_argument("--device", default="cpu")
@@ -73,6 +77,7 @@ def main(argv=None):
     overrides = {k: tuple(v) if isinstance(v, list) else v for k, v in
                  (("methods", args.methods), ("train_pairs", args.train_pairs), ("split_seeds", args.split_seeds),
                   ("steps", args.steps), ("curve_points", args.curve_points),
+                  ("curve_methods", args.curve_methods), ("keep_checkpoints", args.keep_checkpoints or None),
                   ("workers", args.workers), ("parallel_runs", args.parallel_runs), ("preset", args.fork_preset),
                   ("align", args.align)) if v is not None}
     cfg = SweepConfig(repo_id=args.repo_id, root=args.root, out=args.out, device=args.device,

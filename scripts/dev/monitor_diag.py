@@ -43,7 +43,7 @@ def _raw_episodes(folder: Path, seed: int):
         build_split_library,
         episode_inputs,
         failure_event,
-        run_dir,
+        policy_name,
     )
     from lerobot_fork.monitor.library_io import observation_keys
 
@@ -52,7 +52,7 @@ def _raw_episodes(folder: Path, seed: int):
     keys = observation_keys(lib_dir, RobosuiteCanEnvConfig().features_map)
     meta = []
     for m in cfg.methods:
-        for ep_seed, ep in sorted(_episodes(folder / "rollouts" / f"{run_dir(cfg, seed, m).name}.npz").items()):
+        for ep_seed, ep in sorted(_episodes(folder / "rollouts" / f"{policy_name(cfg, seed, m)}.npz").items()):
             x, a = episode_inputs(ep, keys)
             meta.append({"episode": f"{m}/{ep_seed}", "method": m, "seed": ep_seed, "success": bool(ep["success"]),
                          "set": "calibration" if ep_seed in cfg.seeds("calibration") else "test",

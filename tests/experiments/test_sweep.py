@@ -7,6 +7,16 @@ from lerobot_fork.experiments import lowdim_sweep
 from lerobot_fork.experiments.lowdim_sweep import SweepConfig, run_sweep
 
 
+def _recipe():
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location("sweep_recipe", Path(__file__).parents[2] / "recipes/lowdim_can/sweep.py")
+    recipe = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(recipe)
+    return recipe
+
+
 @pytest.fixture(scope="module")
 def can_sample(tmp_path_factory):
     from lerobot_fork.datasets.robomimic_convert import convert_robomimic
@@ -18,13 +28,7 @@ def can_sample(tmp_path_factory):
 
 @pytest.mark.slow
 def test_smoke_sweep_then_resume_after_a_kill(can_sample, tmp_path, monkeypatch):
-    import importlib.util
-    from pathlib import Path
-
-    spec = importlib.util.spec_from_file_location("sweep_recipe", Path(__file__).parents[2] / "recipes/lowdim_can/sweep.py")
-    recipe = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(recipe)
-    preset = {**recipe.PRESETS["smoke"], "rollouts": 1, "horizon": 20}
+    preset = {**_recipe().PRESETS["smoke"], "rollouts": 1, "horizon": 20}
     cfg = SweepConfig(repo_id="local/can_sample", root=str(can_sample), out=str(tmp_path / "sweep"),
                       train_pairs=(3,), **preset)
     runs = run_sweep(cfg, log=lambda *_: None)
@@ -36,6 +40,8 @@ def test_smoke_sweep_then_resume_after_a_kill(can_sample, tmp_path, monkeypatch)
     assert first["environment"]["packages"]["mujoco"] and first["environment"]["packages"]["torch"]
     for name in ("results.md", "paired.csv", "fig1_success_per_method.png", "learning_curve.png"):
         assert (out / name).stat().st_size > 0
+    ck = out / "runs" / "n3_s0_BC-success" / "train" / "checkpoints"
+    assert sorted(d.name for d in ck.iterdir() if d.name.isdigit()) == ["000004"]  # the curve's: evaluated, removed
 
     # kill: the CoP run lost its result; resuming retrains only that run and keeps the finished one
     (out / "runs" / "n3_s0_CoP-prefix" / "result.json").unlink()
@@ -45,6 +51,24 @@ def test_smoke_sweep_then_resume_after_a_kill(can_sample, tmp_path, monkeypatch)
     run_sweep(cfg, log=lambda *_: None)
     assert trained == ["local/n3_s0_CoP-prefix"]
     assert json.loads((out / "runs" / "n3_s0_BC-success" / "result.json").read_text()) == first
+
+
+@pytest.mark.slow
+def test_kept_checkpoints_are_the_monitors_early_policies(can_sample, tmp_path):
+    from lerobot_fork.errors import ForkError
+    from lerobot_fork.experiments.monitor_eval import MonitorEvalConfig, policy_name, policy_path
+
+    cfg = SweepConfig(repo_id="local/can_sample", root=str(can_sample), out=str(tmp_path / "sweep"), train_pairs=(3,),
+                      **{**_recipe().PRESETS["smoke"], "methods": ("BC-success",), "rollouts": 1, "horizon": 10, "keep_checkpoints": True})
+    run_sweep(cfg, log=lambda *_: None)
+    ck = tmp_path / "sweep" / "runs" / "n3_s0_BC-success" / "train" / "checkpoints"
+    assert sorted(d.name for d in ck.iterdir() if d.name.isdigit()) == ["000002", "000004"]
+    mon = MonitorEvalConfig(sweep=cfg.out, repo_id=cfg.repo_id, root=cfg.root, out=str(tmp_path / "ev"), train_pairs=3)
+    assert policy_path(mon, 0, "BC-success@2") == ck / "000002" / "pretrained_model"
+    assert policy_path(mon, 0, "BC-success") == ck / "000004" / "pretrained_model"
+    assert policy_name(mon, 0, "BC-success@2") == "n3_s0_BC-success@2"
+    with pytest.raises(ForkError, match="no checkpoint at step '3'"):
+        policy_path(mon, 0, "BC-success@3")
 
 
 def test_resume_refuses_a_different_config(tmp_path):
@@ -80,16 +104,6 @@ def test_read_runs_reads_both_layouts_and_refuses_a_run_recorded_twice(tmp_path)
     (runs / "n80_s1_A.json").write_text(json.dumps(_record("n80_s1_A", "A", 1, 0.9)))
     with pytest.raises(ForkError, match="n80_s1_A is recorded twice"):
         read_runs(tmp_path)
-
-
-def _recipe():
-    import importlib.util
-    from pathlib import Path
-
-    spec = importlib.util.spec_from_file_location("sweep_recipe", Path(__file__).parents[2] / "recipes/lowdim_can/sweep.py")
-    recipe = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(recipe)
-    return recipe
 
 
 def test_data_efficiency_preset_mines_each_cop_method_with_its_own_rule(can_sample, tmp_path, monkeypatch):

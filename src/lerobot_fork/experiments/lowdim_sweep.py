@@ -75,6 +75,9 @@ class SweepConfig:
     curve_methods: tuple = ("BC-success",)
     curve_points: int = 0
     curve_rollouts: int = 20
+    # keep those checkpoints (else only the final policy is kept): early-checkpoint policies for the runtime
+    # monitor's evaluation (issue 15), which fail more often than the final ones
+    keep_checkpoints: bool = False
     device: str = "cpu"
     notes: dict = field(default_factory=dict)
 
@@ -181,7 +184,7 @@ def run_one(cfg: SweepConfig, n_train: int, seed: int, method: str) -> dict:
             learning_curve.append({"step": step, "rollouts": len(eps), "success": sum(e["success"] for e in eps) / len(eps)})
         learning_curve.append({"step": cfg.steps, "rollouts": len(episodes),
                                "success": sum(e["success"] for e in episodes) / len(episodes)})
-    for _, path in checkpoints[:-1]:
+    for _, path in checkpoints[:-1] if not cfg.keep_checkpoints else []:
         shutil.rmtree(path.parent, ignore_errors=True)  # keep only the final policy
     result = {
         "run_id": rid, "method": method, "rule": METHOD_RULES[method], "split_seed": seed, "train_pairs": n_train,
@@ -210,6 +213,8 @@ def run_sweep(cfg: SweepConfig, log=print) -> pd.DataFrame:
     out.mkdir(parents=True, exist_ok=True)
     saved = out / "sweep_config.json"
     config = json.loads(json.dumps(asdict(cfg)))
+    if not cfg.keep_checkpoints:
+        config.pop("keep_checkpoints")  # folders started before the option existed resume as they were
     if saved.is_file() and json.loads(saved.read_text()) != config:
         old = json.loads(saved.read_text())
         diff = sorted(k for k in set(old) | set(config) if old.get(k) != config.get(k))

@@ -81,17 +81,29 @@ class MonitorEvalConfig:
 
 
 def run_dir(cfg: MonitorEvalConfig, seed: int, method: str) -> Path:
+    """The sweep run of a method; "METHOD@STEP" (an early checkpoint of it) is the same run."""
     from lerobot_fork.experiments.lowdim_sweep import run_id
 
-    return Path(cfg.sweep) / "runs" / run_id(cfg.train_pairs, seed, method)
+    return Path(cfg.sweep) / "runs" / run_id(cfg.train_pairs, seed, method.partition("@")[0])
+
+
+def policy_name(cfg: MonitorEvalConfig, seed: int, method: str) -> str:
+    """A rolled-out policy's name: its run's, with "@STEP" for an early checkpoint."""
+    step = method.partition("@")[2]
+    return run_dir(cfg, seed, method).name + (f"@{step}" if step else "")
 
 
 def policy_path(cfg: MonitorEvalConfig, seed: int, method: str) -> Path:
+    """The run's last checkpoint, or for "METHOD@STEP" the one at STEP (sweep.py --keep-checkpoints keeps them)."""
     ck = run_dir(cfg, seed, method) / "train" / "checkpoints"
     steps = sorted(int(d.name) for d in ck.iterdir() if d.name.isdigit()) if ck.is_dir() else []
     if not steps:
         raise ForkError("no checkpoint (the sweep run has not finished or was cleaned)", file=ck)
-    return ck / f"{steps[-1]:06d}" / "pretrained_model"
+    step = method.partition("@")[2]
+    if step and (not step.isdigit() or int(step) not in steps):
+        raise ForkError(f"no checkpoint at step {step!r} (kept: {steps}; sweep.py --keep-checkpoints keeps the "
+                        "learning curve's)", file=ck)
+    return ck / f"{int(step) if step else steps[-1]:06d}" / "pretrained_model"
 
 
 def record_rollouts(cfg: MonitorEvalConfig, seed: int, method: str, log=print) -> Path:
@@ -99,7 +111,7 @@ def record_rollouts(cfg: MonitorEvalConfig, seed: int, method: str, log=print) -
     from lerobot_fork.envs.configs import RobosuiteCanEnvConfig
     from lerobot_fork.rollout import run_rollouts
 
-    name = run_dir(cfg, seed, method).name
+    name = policy_name(cfg, seed, method)
     path = Path(cfg.out) / "rollouts" / f"{name}.npz"
     if path.is_file():
         return path
@@ -247,7 +259,7 @@ def run_eval(cfg: MonitorEvalConfig, log=print) -> Path:
         for m in cfg.methods:
             result = run_dir(cfg, seed, m) / "result.json"
             sweep_record = json.loads(result.read_text()) if result.is_file() else {}
-            policies[run_dir(cfg, seed, m).name] = {
+            policies[policy_name(cfg, seed, m)] = {
                 "checkpoint": str(policy_path(cfg, seed, m)),
                 "sweep_success": sweep_record.get("success"),
                 "curated_dataset_sha256": sweep_record.get("curated", {}).get("dataset_sha256"),
@@ -261,7 +273,7 @@ def run_eval(cfg: MonitorEvalConfig, log=print) -> Path:
         for m, path in paths.items():
             for ep_seed, ep in sorted(_episodes(path).items()):
                 which = "calibration" if ep_seed in cfg.seeds("calibration") else "test"
-                eid = f"{run_dir(cfg, seed, m).name}/{ep_seed}"
+                eid = f"{policy_name(cfg, seed, m)}/{ep_seed}"
                 for det, tr in score_traces(library, keys, rnd, ep, cfg.window).items():
                     traces[f"{eid}/{det}"] = tr.astype(np.float32)
                 rows.append({"episode": eid, "method": m, "split_seed": seed, "seed": ep_seed, "set": which,
