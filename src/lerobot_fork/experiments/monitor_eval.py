@@ -259,9 +259,12 @@ def run_eval(cfg: MonitorEvalConfig, log=print) -> Path:
         for m in cfg.methods:
             result = run_dir(cfg, seed, m) / "result.json"
             sweep_record = json.loads(result.read_text()) if result.is_file() else {}
+            step = m.partition("@")[2]  # an early checkpoint: the sweep's learning-curve point at its step
+            curve = {str(c["step"]): c for c in sweep_record.get("learning_curve", [])}
             policies[policy_name(cfg, seed, m)] = {
                 "checkpoint": str(policy_path(cfg, seed, m)),
-                "sweep_success": sweep_record.get("success"),
+                "sweep_success": curve.get(step, {}).get("success") if step else sweep_record.get("success"),
+                "sweep_rollouts": curve.get(step, {}).get("rollouts") if step else sweep_record.get("rollouts"),
                 "curated_dataset_sha256": sweep_record.get("curated", {}).get("dataset_sha256"),
                 "code_revision": sweep_record.get("code_revision")}
         library, lib_dir, rnd = build_split_library(cfg, seed)
