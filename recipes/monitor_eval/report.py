@@ -20,6 +20,7 @@ import numpy as np
 from lerobot_fork.experiments.monitor_eval import (
     DETECTORS,
     FAILURE_KINDS,
+    alarmed_by_kind,
     load_records,
     metrics_frame,
     roc_points,
@@ -46,6 +47,7 @@ def results_md(folder: Path) -> str:
     episodes, traces, record = load_records(folder)
     metrics = metrics_frame(episodes, traces, record)
     thr = thresholds(episodes, traces, record)
+    by_kind = alarmed_by_kind(episodes, traces, record)
     cfg = record["config"]
     pol = (episodes.groupby(["split_seed", "method", "set"]).success.agg(["count", "mean"]).reset_index()
            .rename(columns={"count": "rollouts", "mean": "success"}))
@@ -76,6 +78,9 @@ def results_md(folder: Path) -> str:
         "What the failed rollouts did with the can (all rollouts, fraction of the policy's failures; "
         "`failure_kind` in lerobot_fork.experiments.monitor_eval; plot: can_height.png):\n\n"
         + _table(_kinds(episodes), ["method", "failures", *FAILURE_KINDS]),
+        "Test failures alarmed, by what the rollout did with the can (alarmed / failures of that kind, each "
+        "detector at its rollout-calibrated constant threshold; `monitor_eval.alarmed_by_kind`):\n\n"
+        + _table(by_kind, ["detector", *[k for k in FAILURE_KINDS if k in by_kind]]),
     ]) + "\n"
 
 

@@ -155,3 +155,25 @@ def test_every_committed_monitor_results_folder_matches_its_records():
         done = subprocess.run([sys.executable, str(REPO / "recipes" / "monitor_eval" / cmd[0]), *cmd[1:]],
                               capture_output=True, text=True)
         assert done.returncode == 0, (folder, done.stdout, done.stderr)
+
+
+def test_alarmed_by_kind_counts_the_test_failures_each_detector_catches():
+    import pandas as pd
+
+    from lerobot_fork.experiments.monitor_eval import alarmed_by_kind
+
+    rows, traces = [], {}
+    spec = [("calibration", True, None, 1.0)] * 4 + [("test", False, "never lifted", 5.0),
+                                                      ("test", False, "never lifted", 0.5),
+                                                      ("test", False, "dropped", 5.0), ("test", True, None, 5.0)]
+    for k, (which, ok, kind, peak) in enumerate(spec):
+        e = f"p/{k}"
+        rows.append({"episode": e, "method": "p", "split_seed": 0, "seed": k, "set": which, "success": ok,
+                     "steps": 20, "event_step": None, "failure_kind": kind})
+        for det in DETECTORS:
+            traces[f"{e}/{det}"] = np.linspace(0.0, peak, 20)
+        traces[f"{e}/can_z"] = np.zeros(21)
+    record = {"config": {"alpha": 0.25}, "libraries": {"0": {"threshold": 1.0, "threshold_info": {}}}}
+    table = alarmed_by_kind(pd.DataFrame(rows), traces, record).set_index("detector")
+    assert table.loc["fork-monitor", "never lifted"] == "1 / 2" and table.loc["rnd", "dropped"] == "1 / 1"
+    assert "left the workspace" not in table.columns  # no failure of that kind

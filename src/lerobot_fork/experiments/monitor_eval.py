@@ -37,6 +37,7 @@ from lerobot_fork.evaluation.failure_prediction import (
     calibrated_threshold,
     detector_metrics,
     elapsed_steps,
+    first_alarm,
     roc_curve,
     running_mean,
     standardized,
@@ -365,6 +366,26 @@ def metrics_frame(episodes: pd.DataFrame, traces: dict, record: dict) -> pd.Data
             events = [None if pd.isna(v) else int(v) for v in eps.event_step]
             m = detector_metrics(tr, ~eps.success.to_numpy(), [by_seed[s][1] for s in eps.split_seed], events)
             rows.append({"split_seed": seed, "detector": det, "calibration": calib, **m})
+    return pd.DataFrame(rows)
+
+
+def alarmed_by_kind(episodes: pd.DataFrame, traces: dict, record: dict) -> pd.DataFrame:
+    """One row per detector: for each failure kind, "alarmed / failures" of the test failures of that kind, at the
+    detector's rollout-calibrated constant threshold of the episode's split (which failures a score catches)."""
+    scores, traces = _scored(episodes, traces)
+    thr = thresholds(episodes, traces, record)
+    thr = thr[thr.calibration == "rollouts"].set_index(["split_seed", "detector"]).threshold
+    failed = episodes[(episodes.set == "test") & ~episodes.success]
+    rows = []
+    for det in scores:
+        row = {"detector": det}
+        for kind in FAILURE_KINDS:
+            eps = failed[failed.failure_kind == kind]
+            if len(eps):
+                hit = sum(first_alarm(traces[f"{e}/{det}"], thr[(s, det)]) is not None
+                          for e, s in zip(eps.episode, eps.split_seed, strict=True))
+                row[kind] = f"{hit} / {len(eps)}"
+        rows.append(row)
     return pd.DataFrame(rows)
 
 
