@@ -21,6 +21,7 @@ from lerobot_fork.experiments.monitor_eval import (
     DETECTORS,
     FAILURE_KINDS,
     alarmed_by_kind,
+    alarmed_by_policy,
     load_records,
     metrics_frame,
     roc_points,
@@ -48,6 +49,7 @@ def results_md(folder: Path) -> str:
     metrics = metrics_frame(episodes, traces, record)
     thr = thresholds(episodes, traces, record)
     by_kind = alarmed_by_kind(episodes, traces, record)
+    by_policy = alarmed_by_policy(episodes, traces, record)
     cfg = record["config"]
     pol = (episodes.groupby(["split_seed", "method", "set"]).success.agg(["count", "mean"]).reset_index()
            .rename(columns={"count": "rollouts", "mean": "success"}))
@@ -81,6 +83,8 @@ def results_md(folder: Path) -> str:
         "Test failures alarmed, by what the rollout did with the can (alarmed / failures of that kind, each "
         "detector at its rollout-calibrated constant threshold; `monitor_eval.alarmed_by_kind`):\n\n"
         + _table(by_kind, ["detector", *[k for k in FAILURE_KINDS if k in by_kind]]),
+        "Test rollouts alarmed, by policy (failures alarmed / failures, successes alarmed / successes; the same "
+        "thresholds; `monitor_eval.alarmed_by_policy`):\n\n" + _table(by_policy, list(by_policy.columns)),
     ]) + "\n"
 
 

@@ -157,10 +157,10 @@ def test_every_committed_monitor_results_folder_matches_its_records():
         assert done.returncode == 0, (folder, done.stdout, done.stderr)
 
 
-def test_alarmed_by_kind_counts_the_test_failures_each_detector_catches():
+def test_alarm_tables_count_the_test_rollouts_each_detector_alarms():
     import pandas as pd
 
-    from lerobot_fork.experiments.monitor_eval import alarmed_by_kind
+    from lerobot_fork.experiments.monitor_eval import alarmed_by_kind, alarmed_by_policy
 
     rows, traces = [], {}
     spec = [("calibration", True, None, 1.0)] * 4 + [("test", False, "never lifted", 5.0),
@@ -177,3 +177,5 @@ def test_alarmed_by_kind_counts_the_test_failures_each_detector_catches():
     table = alarmed_by_kind(pd.DataFrame(rows), traces, record).set_index("detector")
     assert table.loc["fork-monitor", "never lifted"] == "1 / 2" and table.loc["rnd", "dropped"] == "1 / 1"
     assert "left the workspace" not in table.columns  # no failure of that kind
+    per_policy = alarmed_by_policy(pd.DataFrame(rows), traces, record).set_index("detector")
+    assert per_policy.loc["fork-monitor", "p"] == "2/3, 1/1"

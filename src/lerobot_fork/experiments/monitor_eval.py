@@ -369,12 +369,21 @@ def metrics_frame(episodes: pd.DataFrame, traces: dict, record: dict) -> pd.Data
     return pd.DataFrame(rows)
 
 
+def _rollout_thresholds(episodes, traces, record):
+    thr = thresholds(episodes, traces, record)
+    return thr[thr.calibration == "rollouts"].set_index(["split_seed", "detector"]).threshold
+
+
+def _alarmed(eps, det, traces, thr) -> int:
+    return sum(first_alarm(traces[f"{e}/{det}"], thr[(s, det)]) is not None
+               for e, s in zip(eps.episode, eps.split_seed, strict=True))
+
+
 def alarmed_by_kind(episodes: pd.DataFrame, traces: dict, record: dict) -> pd.DataFrame:
     """One row per detector: for each failure kind, "alarmed / failures" of the test failures of that kind, at the
     detector's rollout-calibrated constant threshold of the episode's split (which failures a score catches)."""
     scores, traces = _scored(episodes, traces)
-    thr = thresholds(episodes, traces, record)
-    thr = thr[thr.calibration == "rollouts"].set_index(["split_seed", "detector"]).threshold
+    thr = _rollout_thresholds(episodes, traces, record)
     failed = episodes[(episodes.set == "test") & ~episodes.success]
     rows = []
     for det in scores:
@@ -382,9 +391,24 @@ def alarmed_by_kind(episodes: pd.DataFrame, traces: dict, record: dict) -> pd.Da
         for kind in FAILURE_KINDS:
             eps = failed[failed.failure_kind == kind]
             if len(eps):
-                hit = sum(first_alarm(traces[f"{e}/{det}"], thr[(s, det)]) is not None
-                          for e, s in zip(eps.episode, eps.split_seed, strict=True))
-                row[kind] = f"{hit} / {len(eps)}"
+                row[kind] = f"{_alarmed(eps, det, traces, thr)} / {len(eps)}"
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def alarmed_by_policy(episodes: pd.DataFrame, traces: dict, record: dict) -> pd.DataFrame:
+    """One row per detector: for each rolled-out policy, "failures alarmed / failures, successes alarmed /
+    successes" of its test rollouts at the same thresholds (whose failures a score catches, whose successes it
+    calls wrongly)."""
+    scores, traces = _scored(episodes, traces)
+    thr = _rollout_thresholds(episodes, traces, record)
+    test = episodes[episodes.set == "test"]
+    rows = []
+    for det in scores:
+        row = {"detector": det}
+        for m, eps in test.groupby("method", sort=False):
+            f, ok = eps[~eps.success], eps[eps.success]
+            row[m] = f"{_alarmed(f, det, traces, thr)}/{len(f)}, {_alarmed(ok, det, traces, thr)}/{len(ok)}"
         rows.append(row)
     return pd.DataFrame(rows)
 
