@@ -13,10 +13,13 @@ issue's metrics on the test rollouts for the three.
 from __future__ import annotations
 
 import argparse
-import json
+import sys
 from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+from monitor_lag import scored_rollouts  # the same scored rollouts
 
 
 def _dwell(bins: np.ndarray) -> np.ndarray:
@@ -27,11 +30,7 @@ def _dwell(bins: np.ndarray) -> np.ndarray:
 
 
 def main(argv=None) -> int:
-    from lerobot_fork.core.monitor import episode_scores
-    from lerobot_fork.envs.configs import RobosuiteCanEnvConfig
     from lerobot_fork.evaluation.failure_prediction import calibrated_threshold, detector_metrics
-    from lerobot_fork.experiments.monitor_eval import _episodes, episode_inputs
-    from lerobot_fork.monitor.library_io import load_library, observation_keys
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("folder", type=Path, help="a monitor_eval output folder (with rollouts/ and libraries/)")
@@ -39,18 +38,13 @@ def main(argv=None) -> int:
     ap.add_argument("--bins", type=int, default=20)
     ap.add_argument("--alpha", type=float, default=0.05)
     a = ap.parse_args(argv)
-    first, count = json.loads((a.folder / "config.json").read_text())["calibration_seeds"]
-    lib_dir = a.folder / "libraries" / f"s{a.split_seed}"
-    lib, keys = load_library(lib_dir), observation_keys(lib_dir, RobosuiteCanEnvConfig().features_map)
+    lib, rollouts = scored_rollouts(a.folder, a.split_seed)
     eps = []
-    for path in sorted((a.folder / "rollouts").glob(f"*_s{a.split_seed}_*.npz")):
-        for seed, ep in sorted(_episodes(path).items()):
-            x, act = episode_inputs(ep, keys)
-            r = episode_scores(lib, x, act)
-            phase = np.median(r["aligned"] / (lib.lengths[r["refs"]] - 1), axis=1)
-            b = np.minimum((phase * a.bins).astype(int), a.bins - 1)
-            eps.append({"cal": first <= seed < first + count, "ok": bool(ep["success"]), "b": b, "dwell": _dwell(b),
-                        "S": r["score"]})
+    for r in rollouts:
+        sc = r["scores"]
+        phase = np.median(sc["aligned"] / (lib.lengths[sc["refs"]] - 1), axis=1)
+        b = np.minimum((phase * a.bins).astype(int), a.bins - 1)
+        eps.append({"cal": r["calibration"], "ok": r["success"], "b": b, "dwell": _dwell(b), "S": sc["score"]})
     cal = [e for e in eps if e["cal"] and e["ok"]]
     fit, held = cal[::2], cal[1::2]
     q = np.ones(a.bins)

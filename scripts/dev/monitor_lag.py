@@ -17,30 +17,38 @@ import numpy as np
 import pandas as pd
 
 
-def main(argv=None) -> int:
+def scored_rollouts(folder: Path, split_seed: int) -> tuple:
+    """(library, one dict per recorded rollout of the split: "calibration" (bool), "success", and the monitor's
+    `episode_scores` of it under "scores")."""
     from lerobot_fork.core.monitor import episode_scores
     from lerobot_fork.envs.configs import RobosuiteCanEnvConfig
-    from lerobot_fork.evaluation.failure_prediction import roc_curve
     from lerobot_fork.experiments.monitor_eval import _episodes, episode_inputs
     from lerobot_fork.monitor.library_io import load_library, observation_keys
+
+    first, count = json.loads((folder / "config.json").read_text())["calibration_seeds"]
+    lib_dir = folder / "libraries" / f"s{split_seed}"
+    lib, keys = load_library(lib_dir), observation_keys(lib_dir, RobosuiteCanEnvConfig().features_map)
+    out = []
+    for path in sorted((folder / "rollouts").glob(f"*_s{split_seed}_*.npz")):
+        for seed, ep in sorted(_episodes(path).items()):
+            out.append({"policy": path.stem, "calibration": first <= seed < first + count,
+                        "success": bool(ep["success"]), "scores": episode_scores(lib, *episode_inputs(ep, keys))})
+    return lib, out
+
+
+def main(argv=None) -> int:
+    from lerobot_fork.evaluation.failure_prediction import roc_curve
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("folder", type=Path, help="a monitor_eval output folder (with rollouts/ and libraries/)")
     ap.add_argument("--split-seed", type=int, default=0)
     a = ap.parse_args(argv)
-    cfg = json.loads((a.folder / "config.json").read_text())
-    first, count = cfg["calibration_seeds"]
-    lib_dir = a.folder / "libraries" / f"s{a.split_seed}"
-    lib, keys = load_library(lib_dir), observation_keys(lib_dir, RobosuiteCanEnvConfig().features_map)
     rows = []
-    for path in sorted((a.folder / "rollouts").glob(f"*_s{a.split_seed}_*.npz")):
-        for seed, ep in sorted(_episodes(path).items()):
-            x, act = episode_inputs(ep, keys)
-            r = episode_scores(lib, x, act)
-            lag = np.median(np.arange(len(x))[:, None] - r["aligned"], axis=1)
-            rows.append({"policy": path.stem, "test": not first <= seed < first + count,
-                         "success": bool(ep["success"]), "steps": len(x), "lag_max": lag.max(),
-                         "S_max": r["score"].max()})
+    for r in scored_rollouts(a.folder, a.split_seed)[1]:
+        al = r["scores"]["aligned"]
+        lag = np.median(np.arange(len(al))[:, None] - al, axis=1)
+        rows.append({"policy": r["policy"], "test": not r["calibration"], "success": r["success"],
+                     "steps": len(al), "lag_max": lag.max(), "S_max": r["scores"]["score"].max()})
     test = pd.DataFrame(rows).query("test")
     for col in ("lag_max", "S_max", "steps"):
         fpr, tpr = roc_curve(test[~test.success][col].to_numpy(), test[test.success][col].to_numpy())

@@ -212,10 +212,11 @@ def run_sweep(cfg: SweepConfig, log=print) -> pd.DataFrame:
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
     saved = out / "sweep_config.json"
-    # keep_checkpoints off is left out, so folders started before the option existed resume as they were
-    config = {k: v for k, v in json.loads(json.dumps(asdict(cfg))).items() if k != "keep_checkpoints" or v}
-    old = {k: v for k, v in json.loads(saved.read_text()).items() if k != "keep_checkpoints" or v} \
-        if saved.is_file() else config
+    def comparable(d: dict) -> dict:  # keep_checkpoints off is left out: older folders resume as they were
+        return {k: v for k, v in d.items() if k != "keep_checkpoints" or v}
+
+    config = comparable(json.loads(json.dumps(asdict(cfg))))
+    old = comparable(json.loads(saved.read_text())) if saved.is_file() else config
     if old != config:
         diff = sorted(k for k in set(old) | set(config) if old.get(k) != config.get(k))
         raise ForkError(f"this sweep folder was started with another config (differs in {diff}); resume with the "

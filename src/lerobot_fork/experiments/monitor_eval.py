@@ -81,6 +81,11 @@ class MonitorEvalConfig:
         return list(range(first, first + count))
 
 
+def checkpoint_step(method: str) -> str:
+    """"METHOD@STEP" (an early checkpoint of the method's run) -> "STEP"; a plain method (its final policy) -> ""."""
+    return method.partition("@")[2]
+
+
 def run_dir(cfg: MonitorEvalConfig, seed: int, method: str) -> Path:
     """The sweep run of a method; "METHOD@STEP" (an early checkpoint of it) is the same run."""
     from lerobot_fork.experiments.lowdim_sweep import run_id
@@ -90,7 +95,7 @@ def run_dir(cfg: MonitorEvalConfig, seed: int, method: str) -> Path:
 
 def policy_name(cfg: MonitorEvalConfig, seed: int, method: str) -> str:
     """A rolled-out policy's name: its run's, with "@STEP" for an early checkpoint."""
-    step = method.partition("@")[2]
+    step = checkpoint_step(method)
     return run_dir(cfg, seed, method).name + (f"@{step}" if step else "")
 
 
@@ -100,7 +105,7 @@ def policy_path(cfg: MonitorEvalConfig, seed: int, method: str) -> Path:
     steps = sorted(int(d.name) for d in ck.iterdir() if d.name.isdigit()) if ck.is_dir() else []
     if not steps:
         raise ForkError("no checkpoint (the sweep run has not finished or was cleaned)", file=ck)
-    step = method.partition("@")[2]
+    step = checkpoint_step(method)
     if step and (not step.isdigit() or int(step) not in steps):
         raise ForkError(f"no checkpoint at step {step!r} (kept: {steps}; sweep.py --keep-checkpoints keeps the "
                         "learning curve's)", file=ck)
@@ -116,17 +121,12 @@ def record_rollouts(cfg: MonitorEvalConfig, seed: int, method: str, log=print) -
     path = Path(cfg.out) / "rollouts" / f"{name}.npz"
     if path.is_file():
         return path
-    seeds = cfg.seeds("calibration") + cfg.seeds("test")
     env_cfg = RobosuiteCanEnvConfig(env_args_path=str(cfg.root), episode_length=cfg.horizon)
     t = time.perf_counter()
     policy = policy_path(cfg, seed, method)
-    if cfg.test_perturbation != cfg.calibration_perturbation:
-        out = [r for which, std in (("calibration", cfg.calibration_perturbation), ("test", cfg.test_perturbation))
-               for r in run_rollouts(policy, cfg.seeds(which), env_cfg=replace(env_cfg, init_perturbation=std),
-                                     n_workers=cfg.workers, record=True)]
-    else:
-        out = run_rollouts(policy, seeds, env_cfg=replace(env_cfg, init_perturbation=cfg.test_perturbation),
-                           n_workers=cfg.workers, record=True)
+    out = [r for which, std in (("calibration", cfg.calibration_perturbation), ("test", cfg.test_perturbation))
+           for r in run_rollouts(policy, cfg.seeds(which), env_cfg=replace(env_cfg, init_perturbation=std),
+                                 n_workers=cfg.workers, record=True)]
     arrays = {}
     for result, trace in out:
         key = str(result.seed)
@@ -138,7 +138,7 @@ def record_rollouts(cfg: MonitorEvalConfig, seed: int, method: str, log=print) -
     tmp = path.with_name(f".{path.stem}.{os.getpid()}.npz")
     np.savez_compressed(tmp, **arrays)
     os.replace(tmp, path)
-    log(f"{name}: {len(seeds)} rollouts, success {np.mean([r.success for r, _ in out]):.2f}, "
+    log(f"{name}: {len(out)} rollouts, success {np.mean([r.success for r, _ in out]):.2f}, "
         f"{time.perf_counter() - t:.0f} s")
     return path
 
@@ -260,7 +260,7 @@ def run_eval(cfg: MonitorEvalConfig, log=print) -> Path:
         for m in cfg.methods:
             result = run_dir(cfg, seed, m) / "result.json"
             sweep_record = json.loads(result.read_text()) if result.is_file() else {}
-            step = m.partition("@")[2]  # an early checkpoint: the sweep's learning-curve point at its step
+            step = checkpoint_step(m)  # an early checkpoint: the sweep's learning-curve point at its step
             curve = {str(c["step"]): c for c in sweep_record.get("learning_curve", [])}
             policies[policy_name(cfg, seed, m)] = {
                 "checkpoint": str(policy_path(cfg, seed, m)),
