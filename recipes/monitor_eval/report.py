@@ -18,13 +18,15 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from lerobot_fork.experiments.monitor_eval import (
-    DETECTORS,
     FAILURE_KINDS,
+    PRIVILEGED,
+    UNION,
     alarmed_by_kind,
     alarmed_by_policy,
     load_records,
     metrics_frame,
     roc_points,
+    scored_traces,
     thresholds,
 )
 
@@ -74,7 +76,11 @@ def results_md(folder: Path) -> str:
         "the library's own, on held-out successful demonstrations. not-lifted (privileged) is a reference, not a "
         "detector: it reads the can's true height (the score is the elapsed steps until the can is first lifted, "
         "`monitor_eval.not_lifted_trace`), calibrated like the others, so it shows how early a failure can be called "
-        "by waiting for the lift when some successes lift late. Constant thresholds:\n\n"
+        "by waiting for the lift when some successes lift late."
+        + (f" {UNION} is the monitor's alarm rule: S (fork-monitor) or the stall term d (fork-stall) over its "
+           "threshold, each conformal at alpha / 2 on the same calibration set; its trace max(S / tau_S, d / tau_d) "
+           "alarms above 1 (the thresholds are in the notes)." if (thr.detector == UNION).any() else "")
+        + " Constant thresholds:\n\n"
         + _table(thr, ["split_seed", "detector", "calibration", "calibration_successes", "threshold", "note"]),
         "Rollouts per policy:\n\n" + _table(pol, ["split_seed", "method", "set", "rollouts", "success"]),
         "What the failed rollouts did with the can (all rollouts, fraction of the policy's failures; "
@@ -103,8 +109,10 @@ def _kinds(episodes):
 
 def plots(folder: Path) -> None:
     episodes, traces, record = load_records(folder)
+    scores, traces = scored_traces(episodes, traces, record)
+    detectors = [d for d in scores if d != PRIVILEGED]
     fig, ax = plt.subplots(figsize=(4.5, 4.5))
-    for det in DETECTORS:
+    for det in detectors:
         fpr, tpr = roc_points(episodes, traces, det)
         ax.plot(fpr, tpr, label=f"{det} (AUROC {np.trapezoid(tpr, fpr):.2f})")
     ax.plot([0, 1], [0, 1], "k:", lw=0.8)
@@ -119,8 +127,8 @@ def plots(folder: Path) -> None:
     seed = min(episodes.split_seed.unique())
     test = episodes[(episodes.set == "test") & (episodes.split_seed == seed)]
     picks = list(test[test.success].episode[:3]) + list(test[~test.success].episode[:3])
-    fig, axes = plt.subplots(len(DETECTORS), 1, figsize=(7, 2.2 * len(DETECTORS)), sharex=True)
-    for ax, det in zip(axes, DETECTORS, strict=True):
+    fig, axes = plt.subplots(len(detectors), 1, figsize=(7, 2.2 * len(detectors)), sharex=True)
+    for ax, det in zip(axes, detectors, strict=True):
         row = thr[(thr.split_seed == seed) & (thr.detector == det) & (thr.calibration == "rollouts")].iloc[0]
         for e in picks:
             ok = bool(test.set_index("episode").success[e])
@@ -131,7 +139,7 @@ def plots(folder: Path) -> None:
                 ax.plot(over[0], tr[over[0]], "kx")
         if np.isfinite(row.threshold):
             ax.axhline(row.threshold, color="k", ls="--", lw=0.8)
-        if det in ("fork-monitor", "rnd"):  # CUSUM and RND errors span decades: linear near 0, log above
+        if det in ("fork-monitor", "rnd", UNION):  # CUSUM and RND errors span decades: linear near 0, log above
             ax.set_yscale("symlog", linthresh=1.0)
             ax.set_ylim(bottom=0)
         ax.set_ylabel(det)

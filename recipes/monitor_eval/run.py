@@ -27,6 +27,8 @@ def main(argv=None) -> int:
     ap.add_argument("--calibration-seeds", type=int, nargs=2, default=[300_000, 25], metavar=("FIRST", "COUNT"))
     ap.add_argument("--alpha", type=float, default=0.05)
     ap.add_argument("--step-cap", type=float, default=2.0, help="the fork monitor's cap on a step's divergence")
+    ap.add_argument("--phase-bins", type=int, default=20,
+                    help="the fork monitor's stall term: phase bins (0: none, the monitor before session 23)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--horizon", type=int, default=400)
     ap.add_argument("--test-perturbation", type=float, default=0.0,
@@ -37,7 +39,8 @@ def main(argv=None) -> int:
     cfg = MonitorEvalConfig(sweep=a.sweep, repo_id=a.repo_id, root=a.root, out=a.out, train_pairs=a.train_pairs,
                             split_seeds=tuple(a.split_seeds), methods=tuple(a.methods),
                             test_seeds=tuple(a.test_seeds), calibration_seeds=tuple(a.calibration_seeds),
-                            alpha=a.alpha, step_cap=a.step_cap, workers=a.workers, horizon=a.horizon,
+                            alpha=a.alpha, step_cap=a.step_cap, phase_bins=a.phase_bins, workers=a.workers,
+                            horizon=a.horizon,
                             test_perturbation=a.test_perturbation,
                             calibration_perturbation=a.calibration_perturbation)
     out = run_eval(cfg)

@@ -10,6 +10,8 @@ from lerobot_fork.data import CAN_PAIRED_SAMPLE
 from lerobot_fork.experiments.monitor_eval import (
     DETECTORS,
     PRIVILEGED,
+    STALL,
+    UNION,
     MonitorEvalConfig,
     failure_event,
     load_records,
@@ -54,7 +56,7 @@ def test_the_protocol_records_every_detector_on_the_same_rollouts_and_reports_fr
     episodes, traces, record = load_records(out)
     assert len(episodes) == 2 * 5 and set(episodes.set) == {"calibration", "test"}
     for e in episodes.episode:
-        lengths = {len(traces[f"{e}/{d}"]) for d in DETECTORS}
+        lengths = {len(traces[f"{e}/{d}"]) for d in (*DETECTORS, STALL)}
         assert lengths == {12}  # untrained policies never succeed: every episode runs to the horizon
     np.testing.assert_array_equal(traces[f"{episodes.episode[0]}/length"], np.arange(1, 13))
     # both policies started from the same initial states
@@ -64,10 +66,12 @@ def test_the_protocol_records_every_detector_on_the_same_rollouts_and_reports_fr
     assert not np.array_equal(a["10/action"], b["10/action"])
 
     metrics = metrics_frame(episodes, traces, record)
-    assert set(metrics.detector) == {*DETECTORS, PRIVILEGED}
+    assert set(metrics.detector) == {*DETECTORS, STALL, UNION, PRIVILEGED}
     demos = metrics[metrics.calibration == "demos"]
-    assert len(demos) == 1 and demos.detector.iloc[0] == "fork-monitor"
-    assert np.isfinite(record["libraries"]["0"]["threshold"])
+    assert sorted(demos.detector) == ["fork-monitor", UNION]
+    lib = record["libraries"]["0"]
+    assert np.isfinite(lib["threshold"]) and np.isfinite(lib["union"]["stall_threshold"])
+    assert lib["threshold"] <= lib["union"]["threshold"]  # S alone at alpha, in the union at alpha / 2
     assert set(record["policies"]) == {"n3_s0_BC-all", "n3_s0_CoP-prefix"}
     roll = metrics[metrics.calibration == "rollouts"]
     assert (roll.tpr == 0).all()  # no successful calibration rollout: no finite threshold, never an alarm
@@ -179,3 +183,35 @@ def test_alarm_tables_count_the_test_rollouts_each_detector_alarms():
     assert "left the workspace" not in table.columns  # no failure of that kind
     per_policy = alarmed_by_policy(pd.DataFrame(rows), traces, record).set_index("detector")
     assert per_policy.loc["fork-monitor", "p"] == "2/3, 1/1"
+
+
+def test_the_union_alarms_when_either_term_passes_its_threshold_at_half_alpha():
+    import pandas as pd
+
+    from lerobot_fork.core.monitor import conformal_threshold
+    from lerobot_fork.experiments.monitor_eval import scored_traces, thresholds, union_thresholds
+
+    rows, traces = [], {}
+    cal_s, cal_d = np.arange(20.0), np.arange(20.0)[::-1] / 10  # calibration maxima of S and of d
+    spec = [("calibration", True, s, d) for s, d in zip(cal_s, cal_d, strict=True)]
+    spec += [("test", False, 30.0, 0.5), ("test", False, 1.0, 5.0), ("test", True, 1.0, 0.5)]
+    for k, (which, ok, s, d) in enumerate(spec):
+        e = f"p/{k}"
+        rows.append({"episode": e, "method": "p", "split_seed": 0, "seed": k, "set": which, "success": ok,
+                     "steps": 10, "event_step": None, "failure_kind": None if ok else "never lifted"})
+        for det in DETECTORS:
+            traces[f"{e}/{det}"] = np.linspace(0.0, s, 10)
+        traces[f"{e}/{STALL}"] = np.linspace(0.0, d, 10)
+        traces[f"{e}/can_z"] = np.zeros(11)
+    episodes = pd.DataFrame(rows)
+    record = {"config": {"alpha": 0.2}, "libraries": {"0": {"threshold": 1.0, "threshold_info": {},
+                                                            "union": {"threshold": 100.0, "stall_threshold": 2.0}}}}
+    tau_s, tau_d = union_thresholds(episodes, traces, 0.2)[0]
+    assert (tau_s, tau_d) == (conformal_threshold(cal_s, 0.1), conformal_threshold(cal_d, 0.1)) == (18.0, 1.8)
+    _, scored = scored_traces(episodes, traces, record)
+    alarmed = [scored[f"p/{k}/{UNION}"].max() > 1.0 for k in (20, 21, 22)]
+    assert alarmed == [True, True, False]  # S alone, d alone, neither
+    demos = [scored[f"p/{k}/{UNION}@demos"].max() > 1.0 for k in (20, 21, 22)]
+    assert demos == [False, True, False]  # under the library's thresholds S = 30 stays below 100
+    thr = thresholds(episodes, traces, record).set_index(["detector", "calibration"])
+    assert thr.loc[(UNION, "rollouts"), "threshold"] == 1.0 and "18.000" in thr.loc[(UNION, "rollouts"), "note"]

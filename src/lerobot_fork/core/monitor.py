@@ -19,10 +19,19 @@ Per attempt (streaming, no look-ahead):
    attempt stays beyond the null rather than how far one column strays (a column the demonstrations hold nearly
    constant, such as the gripper's orientation, is hundreds of its units off in rollouts that still succeed);
    alarm when S(t) > threshold.
+5. Stall term (`phase_bins` > 0): S does not see an attempt that stops where the references pass (the DTW lets a
+   reference pause, so a stalled attempt aligns at zero divergence). Phase p(t): the median over the followed
+   successful references of j*(t) / (length - 1) (a failure's prefix is left out: its length is its fork's, not
+   the task's), in `phase_bins` bins; dwell(t): steps since the bin last changed; stall d(t) = dwell(t) / q_b,
+   q_b the `dwell_quantile` of the longest dwell in bin b of the library's successes, each followed through the
+   library without itself (leave-one-out, as the `auto` null compares successes with other successes). Alarm
+   when S(t) > threshold or d(t) > stall_threshold.
 
 Threshold (`calibrate_threshold`): split conformal on held-out successful attempts: with n of them, the
 ceil((n + 1)(1 - alpha))-th smallest of their max_t S(t); a new successful attempt exchangeable with them then
-raises an alarm with probability <= alpha. Fewer than 1/alpha - 1 attempts: no finite threshold, an error.
+raises an alarm with probability <= alpha. With the stall term, S and d each get their conformal threshold at
+alpha / 2 (a union bound: a success alarms on either with probability <= alpha). Too few attempts for the rank
+(1/alpha - 1, or 2/alpha - 1 with the stall term): no finite threshold, an error.
 """
 
 from __future__ import annotations
@@ -44,12 +53,17 @@ class MonitorConfig:
     alpha: float = 0.05  # target false-alarm rate on successful attempts (conformal threshold)
     detector: AutoConfig = AutoConfig()  # units, tolerances and action_eps (the `auto` detector's)
     step_cap: float = 2.0  # e(t) is capped here before the CUSUM (inf: uncapped, libraries before this knob)
+    phase_bins: int = 20  # the stall term's phase bins (0: no stall term, libraries saved before it)
+    dwell_quantile: float = 0.95  # q_b: this quantile of the library successes' longest dwell in bin b
 
     def __post_init__(self):
         if self.neighbours < 1 or not 0.0 < self.alpha < 1.0:
             raise ForkError(f"neighbours >= 1 and alpha in (0, 1) required, got {self.neighbours}, {self.alpha}")
         if not self.step_cap > 1.0:
             raise ForkError(f"step_cap > 1 required (at 1 or below no step could raise the score), got {self.step_cap}")
+        if self.phase_bins < 0 or not 0.0 < self.dwell_quantile <= 1.0:
+            raise ForkError(f"phase_bins >= 0 and dwell_quantile in (0, 1] required, got {self.phase_bins}, "
+                            f"{self.dwell_quantile}")
 
 
 @dataclass(frozen=True)
@@ -68,10 +82,30 @@ class Library:
     config: MonitorConfig = MonitorConfig()
     threshold: float = math.inf  # alarm when S(t) > threshold (calibrate_threshold)
     threshold_info: dict = field(default_factory=dict, compare=False)
+    dwell_scale: np.ndarray = field(default_factory=lambda: np.zeros(0))  # [B] q_b (empty: no stall term)
+    stall_threshold: float = math.inf  # ... or when d(t) > stall_threshold
 
     @property
     def initial(self) -> np.ndarray:
         return self.obs[:, 0]  # [N, D]
+
+    @property
+    def has_stall(self) -> bool:
+        return self.dwell_scale.size > 0
+
+    def without(self, k: int) -> Library:
+        """The library less reference k (uncalibrated, no stall term): leave-one-out."""
+        keep = np.arange(len(self.lengths)) != k
+        return replace(self, obs=self.obs[keep], act=self.act[keep], lengths=self.lengths[keep],
+                       is_success=self.is_success[keep], threshold=math.inf, threshold_info={},
+                       dwell_scale=np.zeros(0), stall_threshold=math.inf)
+
+    def raw(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """Reference k's observations and actions in their own units (what `scale` undoes)."""
+        n = int(self.lengths[k])
+        a = self.act[k, :n].copy()
+        a[:, self.dir_cols] *= self.calibration.act_scale[self.dir_cols]
+        return self.obs[k, :n] * self.calibration.obs_scale, a
 
     def scale(self, obs: np.ndarray, act: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Raw observations [T, D] and actions [T, A] in the library's units."""
@@ -105,7 +139,28 @@ def build_library(references: Sequence, is_success: Sequence[bool], dir_cols, di
     if len(disc_cols):
         stacked = np.concatenate([np.asarray(a, np.float64)[:, disc_cols] for _, a in references])
         span = stacked.max(0) - stacked.min(0)
-    return Library(obs, act, lengths, is_success, calibration, dir_cols, disc_cols, span, config)
+    library = Library(obs, act, lengths, is_success, calibration, dir_cols, disc_cols, span, config)
+    return replace(library, dwell_scale=dwell_scale(library)) if config.phase_bins else library
+
+
+def dwell_scale(library: Library) -> np.ndarray:
+    """q_b [B]: the `dwell_quantile` over the library's successes of each one's longest dwell in phase bin b, each
+    followed through the library without itself; >= 1 step; a bin no success visits gets the largest q."""
+    bins, q = library.config.phase_bins, library.config.dwell_quantile
+    longest = [[] for _ in range(bins)]
+    for k in np.flatnonzero(library.is_success):
+        rest = library.without(k)
+        if not rest.is_success.any():
+            continue
+        result = episode_scores(rest, *library.raw(k))
+        b, dwell = result["phase_bin"], result["dwell"]
+        for c in np.unique(b):
+            longest[c].append(dwell[b == c].max())
+    scale = np.array([max(float(np.quantile(v, q)), 1.0) if v else np.nan for v in longest])
+    if np.isnan(scale).all():
+        raise ForkError("no library success can be followed through the others (the stall term needs >= 2 "
+                        "successes)")
+    return np.where(np.isnan(scale), np.nanmax(scale), scale)
 
 
 @numba.njit(cache=True)
@@ -173,6 +228,7 @@ class Monitor:
         self.library = library
         self.refs = np.zeros(0, np.int64)
         self.t = 0
+        self.stall = 0.0
 
     def reset(self, obs0) -> None:
         lib = self.library
@@ -183,19 +239,46 @@ class Monitor:
         self.acc = np.full((len(self.refs), lib.obs.shape[1]), np.inf)
         self.t, self.score, self.alarmed_at = 0, 0.0, None
         self.aligned = np.zeros(len(self.refs), np.int64)
+        # the phase follows the successful references among those followed (all of them if none is one)
+        ok = lib.is_success[self.refs]
+        self.phase_refs = np.flatnonzero(ok) if ok.any() else np.arange(len(self.refs))
+        self.phase_len = np.maximum(lib.lengths[self.refs[self.phase_refs]] - 1, 1)
+        self.bin, self.dwell, self.stall = -1, 0, 0.0
 
     def step(self, obs, action) -> tuple[float, bool]:
+        """-> (S(t), alarm: S(t) > threshold or, with the stall term, d(t) > stall_threshold); d(t) is
+        `self.stall`."""
         if self.refs.size == 0:
             raise ForkError("Monitor.step before Monitor.reset")
         e, _, al = self._advance(np.asarray(obs)[None], np.asarray(action)[None])
         self.e, self.aligned = float(e[0]), al[0]
-        alarm = self.score > self.library.threshold
+        alarm = self.score > self.library.threshold or self.stall > self.library.stall_threshold
         if alarm and self.alarmed_at is None:
             self.alarmed_at = self.t - 1
         return self.score, bool(alarm)
 
+    def _phase(self, aligned: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The stall term of steps with aligned frames [n, K] -> (phase bin [n], dwell [n], d [n]) (zeros without
+        the stall term); carries the bin and dwell across calls."""
+        lib, n = self.library, len(aligned)
+        b, dwell, d = np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros(n)
+        bins = lib.config.phase_bins
+        if not bins:
+            return b, dwell, d
+        phase = np.median(aligned[:, self.phase_refs] / self.phase_len, axis=1)
+        b[:] = np.minimum((phase * bins).astype(np.int64), bins - 1)
+        for i in range(n):
+            self.dwell = self.dwell + 1 if b[i] == self.bin else 0
+            self.bin = b[i]
+            dwell[i] = self.dwell
+        if lib.has_stall:  # (a library being fitted has its phase but not yet its q_b)
+            d[:] = dwell / lib.dwell_scale[b]
+            self.stall = float(d[-1]) if n else self.stall
+        return b, dwell, d
+
     def _advance(self, obs, act):
-        """Steps self.t .. self.t + len(obs) - 1 (raw obs [n, D], act [n, A]) -> (e [n], S [n], aligned [n, K])."""
+        """Steps self.t .. self.t + len(obs) - 1 (raw obs [n, D], act [n, A]) -> (e [n], S [n], aligned [n, K]);
+        the stall term's (phase bin, dwell, d) of the same steps in self.last_phase."""
         lib, det = self.library, self.library.config.detector
         x, a = lib.scale(obs, act)
         n = len(x)
@@ -204,17 +287,21 @@ class Monitor:
                           lib.calibration.unit, lib.dir_cols, lib.disc_cols, lib.span, det.action_eps, det.tolerance,
                           det.discrete_tolerance, lib.config.step_cap, e, s, al)
         self.t += n
+        self.last_phase = self._phase(al)
         return e, s, al
 
 
 def episode_scores(library: Library, obs, act) -> dict:
-    """A whole recorded attempt (obs [T, D], act [T, A]) at once: e [T], score [T], aligned [T, K], refs [K],
-    alarm (first step with score > threshold, or None): what `Monitor` gives step by step."""
+    """A whole recorded attempt (obs [T, D], act [T, A]) at once: e [T], score [T] (S), aligned [T, K], refs [K],
+    stall [T] (d; zeros without the stall term), phase_bin [T], dwell [T], alarm (first step with S > threshold
+    or d > stall_threshold, or None): what `Monitor` gives step by step."""
     monitor = Monitor(library)
     monitor.reset(np.asarray(obs)[0])
     e, s, al = monitor._advance(np.asarray(obs), np.asarray(act))
-    over = np.flatnonzero(s > library.threshold)
-    return {"e": e, "score": s, "aligned": al, "refs": monitor.refs, "alarm": int(over[0]) if over.size else None}
+    b, dwell, d = monitor.last_phase
+    over = np.flatnonzero((s > library.threshold) | (d > library.stall_threshold))
+    return {"e": e, "score": s, "aligned": al, "refs": monitor.refs, "stall": d, "phase_bin": b, "dwell": dwell,
+            "alarm": int(over[0]) if over.size else None}
 
 
 def conformal_threshold(maxima: np.ndarray, alpha: float) -> float:
@@ -230,20 +317,34 @@ def conformal_threshold(maxima: np.ndarray, alpha: float) -> float:
 
 
 def calibrate_threshold(library: Library, successes: Sequence, alpha: float | None = None) -> Library:
-    """The library with its alarm threshold set from held-out successful attempts [(obs, act), ...] (never in the
-    library): the conformal quantile of their max_t S(t) at `alpha` (default: the library config's)."""
+    """The library with its alarm thresholds set from held-out successful attempts [(obs, act), ...] (never in the
+    library): the conformal quantile of their max_t S(t) at `alpha` (default: the library config's), and with the
+    stall term, of S and of d at alpha / 2 each."""
     alpha = library.config.alpha if alpha is None else alpha
-    open_lib = replace(library, threshold=math.inf)
-    maxima = np.array([episode_scores(open_lib, o, a)["score"].max() for o, a in successes])
-    return with_alpha(replace(library, threshold_info={"calibration_maxima": maxima.tolist()}), alpha)
+    open_lib = replace(library, threshold=math.inf, stall_threshold=math.inf)
+    results = [episode_scores(open_lib, o, a) for o, a in successes]
+    info = {"calibration_maxima": [float(r["score"].max()) for r in results]}
+    if library.has_stall:
+        info["stall_calibration_maxima"] = [float(r["stall"].max()) for r in results]
+    return with_alpha(replace(library, threshold_info=info), alpha)
 
 
 def with_alpha(library: Library, alpha: float) -> Library:
-    """The calibrated library with the threshold for another false-alarm rate (same calibration attempts)."""
+    """The calibrated library with the thresholds for another false-alarm rate (same calibration attempts)."""
     maxima = np.asarray(library.threshold_info.get("calibration_maxima", ()), np.float64)
     if not maxima.size:
         raise ForkError("the library has no calibration attempts (calibrate_threshold first)")
-    threshold = conformal_threshold(maxima, alpha)
+    stall_maxima = np.asarray(library.threshold_info.get("stall_calibration_maxima", ()), np.float64)
+    if library.has_stall and len(stall_maxima) != len(maxima):
+        raise ForkError("the library's stall term was not calibrated (calibrate_threshold again)")
+    per_term = alpha / 2 if library.has_stall else alpha
+    threshold = conformal_threshold(maxima, per_term)
+    stall_threshold = conformal_threshold(stall_maxima, per_term) if library.has_stall else math.inf
+    alarmed = (maxima > threshold) | (stall_maxima > stall_threshold if library.has_stall else False)
     info = {"alpha": alpha, "calibration_attempts": len(maxima), "threshold": threshold,
-            "calibration_alarm_rate": float(np.mean(maxima > threshold)), "calibration_maxima": maxima.tolist()}
-    return replace(library, config=replace(library.config, alpha=alpha), threshold=threshold, threshold_info=info)
+            "calibration_alarm_rate": float(np.mean(alarmed)), "calibration_maxima": maxima.tolist()}
+    if library.has_stall:
+        info.update(alpha_per_term=per_term, stall_threshold=stall_threshold,
+                    stall_calibration_maxima=stall_maxima.tolist())
+    return replace(library, config=replace(library.config, alpha=alpha), threshold=threshold,
+                   stall_threshold=stall_threshold, threshold_info=info)

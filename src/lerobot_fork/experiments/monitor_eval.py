@@ -5,15 +5,19 @@ episode length, on recorded closed-loop rollouts of the closed-loop sweep's poli
    states: `calibration_seeds` and `test_seeds`; each episode keeps what the policy saw before each step, what
    it did and the log-likelihood of that action under its GMM (bc_rnn_gmm's `last_action_log_prob`).
 2. Detectors, each a per-step score trace (`score_traces`), every one causal (step t uses steps <= t only):
-   - fork-monitor: `core.monitor`'s CUSUM over the library built from the split's curated dataset
+   - fork-monitor: `core.monitor`'s CUSUM S over the library built from the split's curated dataset
      (`library_method`'s truncation table: train successes and mined failure prefixes; it calibrates its own
      threshold on the held-out successful demonstrations: calibration "demos");
+   - fork-stall: the monitor's stall term d (steps dwelt in the aligned phase bin over the library successes'
+     dwell there), and fork-monitor+stall, the monitor's alarm rule: S or d over its threshold, each calibrated
+     at alpha / 2; its trace max(S / tau_S, d / tau_d) alarms above 1 (libraries with `phase_bins` > 0);
    - policy-nll: the running mean over `window` steps of -log p(action) under the policy's GMM (the analogue of
      FAIL-Detect's logpZO);
    - rnd: the running mean of an RND error on the observation, fit on the library's successful frames;
    - length: the elapsed steps (a score that only measures length).
 3. Thresholds: split conformal at `alpha` on the successful calibration rollouts of all policies of the split
-   (calibration "rollouts", the same rule for every detector); metrics on the test rollouts
+   (calibration "rollouts", the same rule for every detector; for fork-monitor+stall, at alpha / 2 per term, as
+   `core.monitor.calibrate_threshold` sets them); metrics on the test rollouts
    (`evaluation.failure_prediction.detector_metrics`).
 Records (`write_records`): episodes.json (one row per episode), traces.npz (float32 traces), record.json
 (config, thresholds, library provenance, code revision, environment). `report.py` builds the tables and plots
@@ -31,6 +35,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from lerobot_fork.core.monitor import conformal_threshold
 from lerobot_fork.errors import ForkError
 from lerobot_fork.evaluation.failure_prediction import (
     band,
@@ -47,6 +52,7 @@ from lerobot_fork.monitor.rnd import RNDConfig
 from lerobot_fork.provenance import code_revision, environment
 
 DETECTORS = ("fork-monitor", "policy-nll", "rnd", "length")
+STALL, UNION = "fork-stall", "fork-monitor+stall"  # recorded by libraries with the stall term
 # A reference, not a detector: it reads the can's true height, which no deployed monitor has (not_lifted_trace).
 PRIVILEGED = "not-lifted (privileged)"
 
@@ -65,6 +71,7 @@ class MonitorEvalConfig:
     calibration_seeds: tuple = (300_000, 25)
     alpha: float = 0.05
     step_cap: float = 2.0  # the fork monitor's cap on a step's divergence (core.monitor.MonitorConfig)
+    phase_bins: int = 20  # the fork monitor's stall term (core.monitor.MonitorConfig; 0: none)
     window: int = 10  # running-mean steps of the per-step baselines (0.5 s at 20 Hz; fixed before any rollout)
     horizon: int = 400
     workers: int = 2
@@ -171,8 +178,9 @@ def build_split_library(cfg: MonitorEvalConfig, seed: int):
     lib_dir = Path(cfg.out) / "libraries" / f"s{seed}"
     data = dataset_episodes(cfg.repo_id, cfg.root, table)
     if not lib_dir.is_dir():
-        library, provenance = library_from_dataset(cfg.repo_id, cfg.root, table,
-                                                   MonitorConfig(alpha=cfg.alpha, step_cap=cfg.step_cap), data=data)
+        library, provenance = library_from_dataset(
+            cfg.repo_id, cfg.root, table, MonitorConfig(alpha=cfg.alpha, step_cap=cfg.step_cap,
+                                                        phase_bins=cfg.phase_bins), data=data)
         save_library(library, lib_dir, provenance)
     successes = [o for (o, _), ok in zip(data["references"], data["is_success"], strict=True) if ok]
     return load_library(lib_dir), lib_dir, RNDScorer.fit(successes, cfg.rnd)
@@ -191,7 +199,9 @@ def score_traces(library, obs_keys, rnd, episode: dict, window: int) -> dict[str
     from lerobot_fork.core.monitor import episode_scores
 
     x, a = episode_inputs(episode, obs_keys)
-    return {"fork-monitor": episode_scores(library, x, a)["score"],
+    monitor = episode_scores(library, x, a)
+    stall = {STALL: monitor["stall"]} if library.has_stall else {}
+    return {"fork-monitor": monitor["score"], **stall,
             "policy-nll": running_mean(-np.asarray(episode["log_prob"], np.float64), window),
             "rnd": running_mean(rnd.score(x), window),
             "length": elapsed_steps(len(a))}
@@ -209,11 +219,42 @@ def not_lifted_trace(can_z) -> np.ndarray:
     return s
 
 
-def _scored(episodes: pd.DataFrame, traces: dict) -> tuple[tuple, dict]:
-    """(every score reported, traces with the privileged reference's added from the recorded can heights)."""
+def union_thresholds(episodes: pd.DataFrame, traces: dict, alpha: float) -> dict:
+    """{split seed: (tau_S, tau_d)}: fork-monitor's and fork-stall's conformal thresholds at alpha / 2 each on the
+    split's successful calibration rollouts ((inf, inf) when they are too few for alpha / 2)."""
+    out = {}
+    for seed, eps in episodes.groupby("split_seed"):
+        cal = eps[(eps.set == "calibration") & eps.success].episode
+        try:
+            out[seed] = tuple(calibrated_threshold([traces[f"{e}/{det}"] for e in cal], alpha / 2)
+                              for det in ("fork-monitor", STALL))
+        except ForkError:
+            out[seed] = (float("inf"), float("inf"))
+    return out
+
+
+def _union_trace(s, d, taus) -> np.ndarray:
+    """max(S / tau_S, d / tau_d): above 1 exactly when S > tau_S or d > tau_d (tau > 0: a conformal quantile of
+    nonnegative maxima; one at 0 alarms at any S or d above 0, as its threshold does)."""
+    return np.maximum(s / max(taus[0], 1e-12), d / max(taus[1], 1e-12))
+
+
+def scored_traces(episodes: pd.DataFrame, traces: dict, record: dict) -> tuple[tuple, dict]:
+    """(every score reported, traces with the derived ones added: the privileged reference's from the recorded can
+    heights; with the stall term, fork-monitor+stall's under the rollout-calibrated thresholds and, keyed
+    "<episode>/fork-monitor+stall@demos", under the library's)."""
     extra = {f"{e}/{PRIVILEGED}": not_lifted_trace(traces[f"{e}/can_z"]) for e in episodes.episode
              if f"{e}/{PRIVILEGED}" not in traces}  # metrics_frame passes on traces thresholds() has completed
-    return (*DETECTORS, PRIVILEGED), {**traces, **extra}
+    stall = len(episodes) and f"{episodes.episode.iloc[0]}/{STALL}" in traces
+    if stall and f"{episodes.episode.iloc[0]}/{UNION}" not in traces:
+        taus = union_thresholds(episodes, traces, record["config"]["alpha"])
+        for e, seed in zip(episodes.episode, episodes.split_seed, strict=True):
+            s, d = traces[f"{e}/fork-monitor"], traces[f"{e}/{STALL}"]
+            lib = record["libraries"][str(seed)]["union"]
+            extra[f"{e}/{UNION}"] = _union_trace(s, d, taus[seed])
+            extra[f"{e}/{UNION}@demos"] = _union_trace(s, d, (lib["threshold"], lib["stall_threshold"]))
+    scores = (DETECTORS[0], STALL, UNION, *DETECTORS[1:]) if stall else DETECTORS
+    return (*scores, PRIVILEGED), {**traces, **extra}
 
 
 def failure_event(episode: dict, env_key: str = "environment_state") -> int | None:
@@ -272,8 +313,11 @@ def run_eval(cfg: MonitorEvalConfig, log=print) -> Path:
         keys = observation_keys(lib_dir, features_map)
         libraries[seed] = {"folder": str(lib_dir.relative_to(out)), "threshold": library.threshold,
                            "threshold_info": {k: v for k, v in library.threshold_info.items()
-                                              if k != "calibration_maxima"},
+                                              if not k.endswith("calibration_maxima")},
                            "references": len(library.lengths), "obs_keys": keys}
+        if library.has_stall:  # fork-monitor alone at alpha; the library's own rule at alpha / 2 per term
+            libraries[seed]["threshold"] = conformal_threshold(library.threshold_info["calibration_maxima"], cfg.alpha)
+            libraries[seed]["union"] = {"threshold": library.threshold, "stall_threshold": library.stall_threshold}
         for m, path in paths.items():
             for ep_seed, ep in sorted(_episodes(path).items()):
                 which = "calibration" if ep_seed in cfg.seeds("calibration") else "test"
@@ -314,11 +358,24 @@ def thresholds(episodes: pd.DataFrame, traces: dict, record: dict) -> pd.DataFra
     """One row per (split seed, detector, calibration): the alarm threshold, or inf with the reason when the
     calibration set is too small for alpha."""
     alpha = record["config"]["alpha"]
-    scores, traces = _scored(episodes, traces)
+    scores, traces = scored_traces(episodes, traces, record)
+    taus = union_thresholds(episodes, traces, alpha) if UNION in scores else {}
     rows = []
     for seed, eps in episodes.groupby("split_seed"):
         cal = eps[(eps.set == "calibration") & eps.success]
         for det in scores:
+            if det == UNION:  # thresholds per term at alpha / 2; the union's trace alarms above 1
+                tau_s, tau_d = taus[seed]
+                lib = record["libraries"][str(seed)]
+                rows.append({"split_seed": seed, "detector": det, "calibration": "rollouts",
+                             "threshold": 1.0 if np.isfinite(tau_s) else float("inf"),
+                             "calibration_successes": len(cal),
+                             "note": f"S > {tau_s:.3f} or stall > {tau_d:.3f} (alpha / 2 each)"})
+                rows.append({"split_seed": seed, "detector": det, "calibration": "demos", "threshold": 1.0,
+                             "calibration_successes": lib["threshold_info"].get("calibration_attempts"),
+                             "note": f"S > {lib['union']['threshold']:.3f} or stall > "
+                                     f"{lib['union']['stall_threshold']:.3f} (alpha / 2 each)"})
+                continue
             try:
                 thr, why = calibrated_threshold([traces[f"{e}/{det}"] for e in cal.episode], alpha), ""
             except ForkError as e:
@@ -338,7 +395,7 @@ def metrics_frame(episodes: pd.DataFrame, traces: dict, record: dict) -> pd.Data
     """Metrics on the test rollouts per (split seed or "all", detector, calibration); "all" pools the splits,
     each episode alarmed at its own split's threshold. Calibration "rollouts-band": the time-varying threshold
     of `failure_prediction.band` on the same calibration successes (not for length, which has no spread)."""
-    scores, traces = _scored(episodes, traces)
+    scores, traces = scored_traces(episodes, traces, record)
     thr = thresholds(episodes, traces, record)
     test = episodes[episodes.set == "test"]
     alpha = record["config"]["alpha"]
@@ -347,7 +404,8 @@ def metrics_frame(episodes: pd.DataFrame, traces: dict, record: dict) -> pd.Data
         scored.setdefault((row.detector, row.calibration), {})[row.split_seed] = (None, row.threshold)
     for seed, eps in episodes.groupby("split_seed"):
         cal = eps[(eps.set == "calibration") & eps.success].sort_values(["method", "seed"])
-        for det in DETECTORS[:-1]:  # not length or the privileged reference: no spread to learn
+        # not length or the privileged reference (no spread to learn), not the union (its thresholds are per term)
+        for det in (d for d in scores if d not in ("length", PRIVILEGED, UNION)):
             try:
                 b = band([traces[f"{e}/{det}"] for e in cal.episode], alpha)
                 scored.setdefault((det, "rollouts-band"), {})[seed] = (b, b["tau"])
@@ -362,7 +420,8 @@ def metrics_frame(episodes: pd.DataFrame, traces: dict, record: dict) -> pd.Data
             tr = []
             for e, s in zip(eps.episode, eps.split_seed, strict=True):
                 b = by_seed[s][0]
-                tr.append(traces[f"{e}/{det}"] if b is None else standardized(traces[f"{e}/{det}"], b))
+                key = f"{e}/{det}@demos" if (det, calib) == (UNION, "demos") else f"{e}/{det}"
+                tr.append(traces[key] if b is None else standardized(traces[key], b))
             events = [None if pd.isna(v) else int(v) for v in eps.event_step]
             m = detector_metrics(tr, ~eps.success.to_numpy(), [by_seed[s][1] for s in eps.split_seed], events)
             rows.append({"split_seed": seed, "detector": det, "calibration": calib, **m})
@@ -382,7 +441,7 @@ def _alarmed(eps, det, traces, thr) -> int:
 def alarmed_by_kind(episodes: pd.DataFrame, traces: dict, record: dict) -> pd.DataFrame:
     """One row per detector: for each failure kind, "alarmed / failures" of the test failures of that kind, at the
     detector's rollout-calibrated constant threshold of the episode's split (which failures a score catches)."""
-    scores, traces = _scored(episodes, traces)
+    scores, traces = scored_traces(episodes, traces, record)
     thr = _rollout_thresholds(episodes, traces, record)
     failed = episodes[(episodes.set == "test") & ~episodes.success]
     rows = []
@@ -400,7 +459,7 @@ def alarmed_by_policy(episodes: pd.DataFrame, traces: dict, record: dict) -> pd.
     """One row per detector: for each rolled-out policy, "failures alarmed / failures, successes alarmed /
     successes" of its test rollouts at the same thresholds (whose failures a score catches, whose successes it
     calls wrongly)."""
-    scores, traces = _scored(episodes, traces)
+    scores, traces = scored_traces(episodes, traces, record)
     thr = _rollout_thresholds(episodes, traces, record)
     test = episodes[episodes.set == "test"]
     rows = []

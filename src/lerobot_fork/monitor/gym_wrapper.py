@@ -1,8 +1,8 @@
 """The monitor inside any gymnasium env: `MonitoredEnv(env, library, obs_keys)` watches every step (the
 observation the policy acted on and the action it chose, before the env executes it), adds the score to `info`,
-and with `stop_on_alarm` ends the episode at the first alarm instead of executing the action (terminated,
+and with `stop_on_alarm` ends the episode at the first alarm (S over its threshold, or the stall term over its own) instead of executing the action (terminated,
 `info["is_success"]` False, `info["monitor_stopped"]` True: a predicted failure). Each episode's trace (per-step
-scores, the alarm step, stopped, success) is written to `record_dir/episode_<seed or n>.json` when it ends, so
+scores S and stall terms d, the alarm step, stopped, success, both thresholds) is written to `record_dir/episode_<seed or n>.json` when it ends, so
 lerobot-eval's vectorized (also async, one process per env) rollouts record every episode.
 """
 
@@ -35,7 +35,7 @@ class MonitoredEnv(gym.Wrapper):
         obs, info = self.env.reset(seed=seed, options=options)
         self._obs = obs
         self.monitor.reset(self._vector(obs))
-        self._trace = {"seed": seed, "episode": self._episodes, "score": [], "alarm_step": None}
+        self._trace = {"seed": seed, "episode": self._episodes, "score": [], "stall": [], "alarm_step": None}
         self._episodes += 1
         return obs, info
 
@@ -43,6 +43,7 @@ class MonitoredEnv(gym.Wrapper):
         score, alarm = self.monitor.step(self._vector(self._obs), np.asarray(action).reshape(-1))
         trace = self._trace
         trace["score"].append(score)
+        trace["stall"].append(self.monitor.stall)
         if alarm and trace["alarm_step"] is None:
             trace["alarm_step"] = len(trace["score"]) - 1
         if alarm and self.stop_on_alarm:
@@ -58,7 +59,8 @@ class MonitoredEnv(gym.Wrapper):
 
     def _finish(self, *, stopped: bool, success: bool) -> None:
         trace = {**self._trace, "stopped": stopped, "success": success, "steps": len(self._trace["score"]),
-                 "threshold": self.monitor.library.threshold}
+                 "threshold": self.monitor.library.threshold,
+                 "stall_threshold": self.monitor.library.stall_threshold}
         if self.record_dir is None:
             return
         self.record_dir.mkdir(parents=True, exist_ok=True)

@@ -86,10 +86,14 @@ def save_library(library: Library, out, provenance: dict | None = None) -> Path:
         cal = library.calibration
         np.savez(staging / "library.npz", obs=library.obs, act=library.act, lengths=library.lengths,
                  is_success=library.is_success, dir_cols=library.dir_cols, disc_cols=library.disc_cols,
-                 span=library.span, obs_scale=cal.obs_scale, act_scale=cal.act_scale, unit=cal.unit)
-        meta = {"format": FORMAT, "threshold": library.threshold, "threshold_info": library.threshold_info,
+                 span=library.span, obs_scale=cal.obs_scale, act_scale=cal.act_scale, unit=cal.unit,
+                 dwell_scale=library.dwell_scale)
+        meta = {"format": FORMAT, "threshold": library.threshold, "stall_threshold": library.stall_threshold,
+                "threshold_info": library.threshold_info,
                 "config": {"neighbours": library.config.neighbours, "alpha": library.config.alpha,
-                           "step_cap": library.config.step_cap, "detector": library.config.detector.to_dict()},
+                           "step_cap": library.config.step_cap, "phase_bins": library.config.phase_bins,
+                           "dwell_quantile": library.config.dwell_quantile,
+                           "detector": library.config.detector.to_dict()},
                 "calibration": {"height": cal.height, "null_pairs": cal.null_pairs,
                                 "null_alarm_rate": cal.null_alarm_rate},
                 "provenance": provenance or {}}
@@ -126,12 +130,16 @@ def load_library(path) -> Library:
         raise ForkError(f"format {meta.get('format')!r}, expected {FORMAT!r}", file=path / "library.json")
     cfg = meta["config"]
     detector = AutoConfig(**{k: v for k, v in cfg["detector"].items() if k in AutoConfig.__dataclass_fields__})
-    # a library saved before step_cap existed scored uncapped: it loads as it was calibrated
+    # a library saved before step_cap existed scored uncapped, one saved before the stall term had none: each
+    # loads as it was calibrated
     config = MonitorConfig(neighbours=cfg["neighbours"], alpha=cfg["alpha"], detector=detector,
-                           step_cap=float(cfg.get("step_cap", math.inf)))
+                           step_cap=float(cfg.get("step_cap", math.inf)), phase_bins=int(cfg.get("phase_bins", 0)),
+                           dwell_quantile=float(cfg.get("dwell_quantile", MonitorConfig.dwell_quantile)))
     c = meta["calibration"]
     calibration = Calibration(arrays["obs_scale"], arrays["act_scale"], arrays["unit"], c["height"], c["null_pairs"],
                               c["null_alarm_rate"])
     return Library(arrays["obs"], arrays["act"], arrays["lengths"], arrays["is_success"], calibration,
                    arrays["dir_cols"], arrays["disc_cols"], arrays["span"], config, float(meta["threshold"]),
-                   meta["threshold_info"])
+                   meta["threshold_info"],
+                   arrays["dwell_scale"] if "dwell_scale" in arrays.files else np.zeros(0),
+                   float(meta.get("stall_threshold", math.inf)))
