@@ -114,6 +114,29 @@ def test_perturbed_starts_move_only_the_set_they_are_asked_for(tmp_path):
     assert np.linalg.norm(nominal["20/obs/agent_pos"][0, :3] - both["20/obs/agent_pos"][0, :3]) > 0.02  # calibration
 
 
+@pytest.mark.slow
+def test_a_grown_calibration_set_rolls_out_only_the_new_seeds(tmp_path):
+    from lerobot_fork.experiments.monitor_eval import record_rollouts
+
+    root, sweep = _sample_sweep(tmp_path)
+    base = {"sweep": str(sweep), "repo_id": "local/can_sample", "root": str(root), "train_pairs": 3,
+            "methods": ("BC-all",), "test_seeds": (10, 1), "horizon": 3, "workers": 1, "out": str(tmp_path / "a")}
+    small = MonitorEvalConfig(**base, calibration_seeds=(20, 1))
+    path = record_rollouts(small, 0, "BC-all", log=print)
+    first = dict(np.load(path))
+    logs = []
+    record_rollouts(MonitorEvalConfig(**base, calibration_seeds=(20, 2)), 0, "BC-all", log=logs.append)
+    grown = dict(np.load(path))
+    assert logs == [logs[0]] and "1 rollouts added to 2" in logs[0]  # seed 21 only
+    assert all(np.array_equal(grown[k], v) for k, v in first.items())  # the recorded episodes kept as they were
+    fresh = dict(np.load(record_rollouts(MonitorEvalConfig(**{**base, "out": str(tmp_path / "b")},
+                                                           calibration_seeds=(20, 2)), 0, "BC-all", log=print)))
+    assert grown.keys() == fresh.keys() and all(np.array_equal(grown[k], fresh[k]) for k in fresh)
+    stamp = path.stat().st_mtime_ns
+    record_rollouts(MonitorEvalConfig(**base, calibration_seeds=(20, 2)), 0, "BC-all", log=logs.append)
+    assert path.stat().st_mtime_ns == stamp and len(logs) == 1  # complete: untouched
+
+
 def test_the_privileged_reference_counts_steps_until_the_can_is_first_lifted():
     from lerobot_fork.experiments.failure_modes import LIFT
 

@@ -27,6 +27,7 @@ from them alone.
 from __future__ import annotations
 
 import json
+import math
 import os
 import time
 from dataclasses import asdict, dataclass, field, replace
@@ -120,21 +121,26 @@ def policy_path(cfg: MonitorEvalConfig, seed: int, method: str) -> Path:
 
 
 def record_rollouts(cfg: MonitorEvalConfig, seed: int, method: str, log=print) -> Path:
-    """Roll the policy out on the calibration and test seeds -> out/rollouts/<run>.npz (resumable per policy)."""
+    """Roll the policy out on the calibration and test seeds -> out/rollouts/<run>.npz (resumable per policy; a
+    file that lacks some of the config's seeds, e.g. after `calibration_seeds` grew, gets only those rolled out
+    and merged in: an episode depends on its seed alone)."""
     from lerobot_fork.envs.configs import RobosuiteCanEnvConfig
     from lerobot_fork.rollout import run_rollouts
 
     name = policy_name(cfg, seed, method)
     path = Path(cfg.out) / "rollouts" / f"{name}.npz"
-    if path.is_file():
+    arrays = dict(np.load(path)) if path.is_file() else {}
+    have = {int(k.split("/", 1)[0]) for k in arrays}
+    todo = [(which, std, [s for s in cfg.seeds(which) if s not in have])
+            for which, std in (("calibration", cfg.calibration_perturbation), ("test", cfg.test_perturbation))]
+    if not any(seeds for _, _, seeds in todo):
         return path
     env_cfg = RobosuiteCanEnvConfig(env_args_path=str(cfg.root), episode_length=cfg.horizon)
     t = time.perf_counter()
     policy = policy_path(cfg, seed, method)
-    out = [r for which, std in (("calibration", cfg.calibration_perturbation), ("test", cfg.test_perturbation))
-           for r in run_rollouts(policy, cfg.seeds(which), env_cfg=replace(env_cfg, init_perturbation=std),
+    out = [r for _, std, seeds in todo if seeds
+           for r in run_rollouts(policy, seeds, env_cfg=replace(env_cfg, init_perturbation=std),
                                  n_workers=cfg.workers, record=True)]
-    arrays = {}
     for result, trace in out:
         key = str(result.seed)
         for k, v in trace["obs"].items():
@@ -145,8 +151,8 @@ def record_rollouts(cfg: MonitorEvalConfig, seed: int, method: str, log=print) -
     tmp = path.with_name(f".{path.stem}.{os.getpid()}.npz")
     np.savez_compressed(tmp, **arrays)
     os.replace(tmp, path)
-    log(f"{name}: {len(out)} rollouts, success {np.mean([r.success for r, _ in out]):.2f}, "
-        f"{time.perf_counter() - t:.0f} s")
+    log(f"{name}: {len(out)} rollouts{f' added to {len(have)}' if have else ''}, success "
+        f"{np.mean([r.success for r, _ in out]):.2f}, {time.perf_counter() - t:.0f} s")
     return path
 
 
@@ -367,10 +373,12 @@ def thresholds(episodes: pd.DataFrame, traces: dict, record: dict) -> pd.DataFra
             if det == UNION:  # thresholds per term at alpha / 2; the union's trace alarms above 1
                 tau_s, tau_d = taus[seed]
                 lib = record["libraries"][str(seed)]
+                note = (f"S > {tau_s:.3f} or stall > {tau_d:.3f} (alpha / 2 each)" if np.isfinite(tau_s) else
+                        f"{len(cal)} calibration successes cannot bound alpha / 2 = {alpha / 2}: at least "
+                        f"{math.ceil(2 / alpha) - 1} are needed; no alarm")
                 rows.append({"split_seed": seed, "detector": det, "calibration": "rollouts",
                              "threshold": 1.0 if np.isfinite(tau_s) else float("inf"),
-                             "calibration_successes": len(cal),
-                             "note": f"S > {tau_s:.3f} or stall > {tau_d:.3f} (alpha / 2 each)"})
+                             "calibration_successes": len(cal), "note": note})
                 rows.append({"split_seed": seed, "detector": det, "calibration": "demos", "threshold": 1.0,
                              "calibration_successes": lib["threshold_info"].get("calibration_attempts"),
                              "note": f"S > {lib['union']['threshold']:.3f} or stall > "
