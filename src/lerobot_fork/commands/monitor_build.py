@@ -21,6 +21,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--alpha", type=float, default=0.05, help="false-alarm rate of the threshold")
     p.add_argument("--step-cap", type=float, default=2.0,
                    help="cap on each step's divergence before the CUSUM (inf: uncapped)")
+    p.add_argument("--phase-bins", type=int, default=20,
+                   help="phase bins of the stall term (0: no stall term, the alarm on the CUSUM alone)")
 
 
 def run(args) -> int:
@@ -29,8 +31,8 @@ def run(args) -> int:
 
     library, provenance = library_from_dataset(args.repo_id, args.root, args.table,
                                                MonitorConfig(neighbours=args.neighbours, alpha=args.alpha,
-                                                             step_cap=args.step_cap))
+                                                             step_cap=args.step_cap, phase_bins=args.phase_bins))
     save_library(library, args.out, provenance)
-    info = {k: v for k, v in library.threshold_info.items() if k != "calibration_maxima"}
+    info = {k: v for k, v in library.threshold_info.items() if not k.endswith("calibration_maxima")}
     print(json.dumps({"references": len(library.lengths), "successes": int(library.is_success.sum()), **info}))
     return 0
