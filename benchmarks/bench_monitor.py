@@ -48,9 +48,7 @@ def saved_library(path: str, neighbours: int):
     attempts = []
     for k in rng.choice(len(lib.lengths), 10, replace=False):  # replays of references, padded to 400 steps
         n = int(lib.lengths[k])
-        obs = lib.obs[k, :n] * lib.calibration.obs_scale
-        act = lib.act[k, :n].copy()
-        act[:, lib.dir_cols] *= lib.calibration.act_scale[lib.dir_cols]
+        obs, act = lib.raw(k)
         obs = obs + 0.5 * lib.calibration.obs_scale * rng.normal(size=obs.shape)
         attempts.append((np.concatenate([obs, np.repeat(obs[-1:], 400 - n, 0)]),
                          np.concatenate([act, np.repeat(act[-1:], 400 - n, 0)])))

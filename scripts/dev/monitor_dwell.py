@@ -22,11 +22,21 @@ sys.path.insert(0, str(Path(__file__).parent))
 from monitor_lag import scored_rollouts  # the same scored rollouts
 
 
-def _dwell(bins: np.ndarray) -> np.ndarray:
+def dwell(bins: np.ndarray) -> np.ndarray:
+    """Steps since the phase bin last changed, per step."""
     out = np.zeros(len(bins))
     for t in range(1, len(bins)):
         out[t] = out[t - 1] + 1 if bins[t] == bins[t - 1] else 0.0
     return out
+
+
+def fit_q(items, bins: int) -> np.ndarray:
+    """q_b: the 95th percentile over (bins [T], dwell [T]) pairs of the longest dwell in bin b (>= 1; 1 if unseen)."""
+    q = np.ones(bins)
+    for k in range(bins):
+        longest = [d[b == k].max() for b, d in items if (b == k).any()]
+        q[k] = max(np.quantile(longest, 0.95), 1.0) if longest else 1.0
+    return q
 
 
 def main(argv=None) -> int:
@@ -44,13 +54,10 @@ def main(argv=None) -> int:
         sc = r["scores"]
         phase = np.median(sc["aligned"] / (lib.lengths[sc["refs"]] - 1), axis=1)
         b = np.minimum((phase * a.bins).astype(int), a.bins - 1)
-        eps.append({"cal": r["calibration"], "ok": r["success"], "b": b, "dwell": _dwell(b), "S": sc["score"]})
+        eps.append({"cal": r["calibration"], "ok": r["success"], "b": b, "dwell": dwell(b), "S": sc["score"]})
     cal = [e for e in eps if e["cal"] and e["ok"]]
     fit, held = cal[::2], cal[1::2]
-    q = np.ones(a.bins)
-    for k in range(a.bins):
-        longest = [e["dwell"][e["b"] == k].max() for e in fit if (e["b"] == k).any()]
-        q[k] = max(np.quantile(longest, 0.95), 1.0) if longest else 1.0
+    q = fit_q([(e["b"], e["dwell"]) for e in fit], a.bins)
     for e in eps:
         e["d"] = e["dwell"] / q[e["b"]]
     test = [e for e in eps if not e["cal"]]

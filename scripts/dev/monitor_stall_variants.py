@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
+from monitor_dwell import dwell, fit_q  # session 22's dwell and its per-bin scale
 from monitor_lag import scored_rollouts  # the folder's library and its rollouts, scored
 
 
@@ -29,21 +30,6 @@ def _bins(scores, lengths, is_success, bins, successes_only):
     if successes_only and ok.any():
         phase = phase[:, ok]
     return np.minimum((np.median(phase, axis=1) * bins).astype(int), bins - 1)
-
-
-def _dwell(b):
-    out = np.zeros(len(b))
-    for t in range(1, len(b)):
-        out[t] = out[t - 1] + 1 if b[t] == b[t - 1] else 0.0
-    return out
-
-
-def _fit_q(items, bins):
-    q = np.ones(bins)
-    for k in range(bins):
-        longest = [d[b == k].max() for b, d in items if (b == k).any()]
-        q[k] = max(np.quantile(longest, 0.95), 1.0) if longest else 1.0
-    return q
 
 
 def main(argv=None) -> int:
@@ -66,13 +52,13 @@ def main(argv=None) -> int:
         loo_s.append(sc["score"].max())
         for only in (True, False):
             b = _bins(sc, rest.lengths, rest.is_success, a.bins, only)
-            loo[only].append((b, _dwell(b)))
+            loo[only].append((b, dwell(b)))
     s_ref = np.quantile(loo_s, 0.95)
     for only in (True, False):
         eps = []
         for r in rollouts:
             b = _bins(r["scores"], lib.lengths, lib.is_success, a.bins, only)
-            eps.append({"cal": r["calibration"], "ok": r["success"], "b": b, "dw": _dwell(b),
+            eps.append({"cal": r["calibration"], "ok": r["success"], "b": b, "dw": dwell(b),
                         "S": r["scores"]["score"]})
         cal = [e for e in eps if e["cal"] and e["ok"]]
         test = [e for e in eps if not e["cal"]]
@@ -88,7 +74,7 @@ def main(argv=None) -> int:
               f"successes, {len(test)} test rollouts ({failed.sum()} failed)")
         show("S alone", [e["S"] for e in test], calibrated_threshold([e["S"] for e in cal], a.alpha))
         fit, held = cal[::2], cal[1::2]
-        q = _fit_q([(e["b"], e["dw"]) for e in fit], a.bins)
+        q = fit_q([(e["b"], e["dw"]) for e in fit], a.bins)
         try:
             t_s = calibrated_threshold([e["S"] for e in held], a.alpha / 2)
             t_d = calibrated_threshold([e["dw"] / q[e["b"]] for e in held], a.alpha / 2)
@@ -96,7 +82,7 @@ def main(argv=None) -> int:
                  [np.maximum(e["S"] / t_s, e["dw"] / q[e["b"]] / t_d) for e in test], 1.0)
         except ForkError as err:
             print(f"  V1: {err}")
-        q = _fit_q(loo[only], a.bins)
+        q = fit_q(loo[only], a.bins)
         d = {id(e): e["dw"] / q[e["b"]] for e in eps}
         show("d alone, q leave-one-out", [d[id(e)] for e in test],
              calibrated_threshold([d[id(e)] for e in cal], a.alpha))

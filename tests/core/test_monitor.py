@@ -130,9 +130,7 @@ def test_a_replayed_library_episode_never_alarms(task):
     lib = calibrate_threshold(task["library"], task["calibration"], alpha=0.1)
     for k in (0, 5, 19):
         n = int(lib.lengths[k])
-        obs = lib.obs[k, :n] * lib.calibration.obs_scale
-        act = lib.act[k, :n].copy()
-        act[:, lib.dir_cols] *= lib.calibration.act_scale[lib.dir_cols]
+        obs, act = lib.raw(k)
         result = episode_scores(lib, obs, act)
         assert result["refs"][0] == k and result["alarm"] is None
         assert np.allclose(result["e"], 0.0, atol=1e-9)

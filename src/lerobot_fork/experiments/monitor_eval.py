@@ -129,12 +129,12 @@ def record_rollouts(cfg: MonitorEvalConfig, seed: int, method: str, log=print) -
 
     name = policy_name(cfg, seed, method)
     path = Path(cfg.out) / "rollouts" / f"{name}.npz"
-    arrays = dict(np.load(path)) if path.is_file() else {}
-    have = {int(k.split("/", 1)[0]) for k in arrays}
+    have = {int(k.split("/", 1)[0]) for k in np.load(path).files} if path.is_file() else set()
     todo = [(which, std, [s for s in cfg.seeds(which) if s not in have])
             for which, std in (("calibration", cfg.calibration_perturbation), ("test", cfg.test_perturbation))]
     if not any(seeds for _, _, seeds in todo):
         return path
+    arrays = dict(np.load(path)) if have else {}  # the recorded episodes, kept as they are
     env_cfg = RobosuiteCanEnvConfig(env_args_path=str(cfg.root), episode_length=cfg.horizon)
     t = time.perf_counter()
     policy = policy_path(cfg, seed, method)
