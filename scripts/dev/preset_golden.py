@@ -5,8 +5,8 @@ tests/core/test_preset_golden.py compares today's detectors against it; the comm
 code of commit 6f8f1e5 (before the detectors were split into one module each), except the `auto` entries,
 rewritten when auto learned to compare with the success between its frames (session 5) and again when its start
 became the median of its first frames (session 20, `--only auto`: no fork moved, the signals did) and when it learned
-that a failure can rejoin the successes (session 21: only the config hashes moved); every other entry is still
-6f8f1e5's:
+that a failure can rejoin the successes (session 21: only the config hashes moved); `auto_latent`'s entries were
+added when it was (session 24, `--only auto_latent`); every other entry is still 6f8f1e5's:
 
     .venv/bin/python scripts/dev/preset_golden.py tests/core/data/preset_golden.json [--only auto]
 """
@@ -136,8 +136,10 @@ def main(argv=None):
     if a.only:
         old = json.loads(a.out.read_text())
         for part in ("hashes", "override_hashes", "forks"):  # keys: preset, preset+override, preset/align/inputs
-            golden[part] = {k: (golden[part] if k.split("/")[0].split("+")[0] == a.only else old[part])[k]
-                            for k in old[part]}
+            def mine(k):
+                return k.split("/")[0].split("+")[0] == a.only
+            golden[part] = {**{k: v for k, v in old[part].items() if not mine(k)},
+                            **{k: v for k, v in golden[part].items() if mine(k)}}
     a.out.write_text(json.dumps(golden, indent=1) + "\n")
 
 

@@ -111,4 +111,4 @@ def test_cli_evaluates_every_preset_at_every_alignment_it_has(can_sample, tmp_pa
                  str(tmp_path / "acc"), "--presets", *PRESETS]) == 0
     per_pair = pd.read_csv(tmp_path / "acc" / "per_pair.csv")
     aligns = per_pair.groupby("preset")["align"].agg(lambda a: tuple(sorted(set(a)))).to_dict()
-    assert aligns == {name: ("dtw",) if name == "auto" else ("dtw", "time") for name in PRESETS}
+    assert aligns == {name: ("dtw",) if PRESETS[name].detector == "auto" else ("dtw", "time") for name in PRESETS}

@@ -143,7 +143,7 @@ def test_a_killed_driver_leaves_no_output(cluster, synthetic, tmp_path):
     assert not out.exists()
 
 
-@pytest.mark.parametrize("preset", ["auto", "paper"])
+@pytest.mark.parametrize("preset", ["auto", "auto_latent", "paper"])
 def test_ray_mines_latents_encoded_by_its_workers_as_the_local_engine_does(cluster, tmp_path, monkeypatch, preset):
     """--space latent on Ray: the workers encode the frames (an actor pool, stream.engine_encoder), the driver
     caches them as the local engine would, and the mined forks and curated frames equal the local engine's."""

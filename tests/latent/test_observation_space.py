@@ -165,3 +165,21 @@ def test_bad_requests_are_bad_input(visual_dataset, tmp_path, monkeypatch):
     monkeypatch.setenv("TORCH_HOME", str(tmp_path / "empty_torch_home"))
     with pytest.raises(ForkError, match="resnet18-f37072fd.pth"):
         episode_observations(root, space="latent", encoder="resnet18")
+
+
+def test_auto_latent_dates_a_visual_fork_from_the_latents_alone(visual_dataset):
+    # actions zeroed: only the random_conv latents can show the forks; auto_latent's phase projection, learned on
+    # the two successes, dates each within 2 steps of the planted one
+    from lerobot_fork.core import get_preset
+    from lerobot_fork.core.detectors import mine_auto
+
+    root, pairs = visual_dataset
+    obs = episode_observations(root, space="latent", encoder="random_conv", progress=False)
+    arrays = []
+    for pair in pairs:
+        s, f = pair.success_episode, pair.failure_episode
+        arrays.append((obs[s], np.zeros((len(obs[s]), 2)), obs[f], np.zeros((len(obs[f]), 2))))
+    forks = mine_auto(arrays, get_preset("auto_latent"))
+    err = forks.tau_f - np.array([p.fork for p in pairs])
+    assert np.abs(err).max() <= 2 and not forks.fallback.any(), err
+    assert forks.calibration.projection.shape[0] == obs[0].shape[1]

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from lerobot_fork.core.config import DEFAULT_PRESET, PRESETS
+from lerobot_fork.core.config import DEFAULT_LATENT_PRESET, DEFAULT_PRESET, PRESETS
 from lerobot_fork.core.rules import RULES, canonical_rule
 from lerobot_fork.curation.pairs import PAIRINGS
 
@@ -25,8 +25,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--output-root", type=Path, required=True, help="folder for the curated dataset and report")
     p.add_argument("--rule", type=_rule, default="cop_prefix",
                    help=f"curation rule: {', '.join(RULES)} or late+K (K an integer >= 0)")
-    p.add_argument("--preset", default=DEFAULT_PRESET, choices=sorted(PRESETS),
-                   help=f"fork detector preset (default {DEFAULT_PRESET}; paper: the paper's rule as published)")
+    p.add_argument("--preset", default=None, choices=sorted(PRESETS),
+                   help=f"fork detector preset (default {DEFAULT_PRESET}, {DEFAULT_LATENT_PRESET} with --space latent; "
+                        "paper: the paper's rule as published)")
     p.add_argument("--align", choices=["time", "dtw"], default=None, help="override the preset's alignment")
     p.add_argument("--chunk", type=_positive, default=None,
                    help="H, action-chunk length of d_a (override the preset's; VLA heads: SmolVLA/pi0 50, ACT 100)")

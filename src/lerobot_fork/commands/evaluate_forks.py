@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from lerobot_fork.core.config import DEFAULT_PRESET, PRESETS
+from lerobot_fork.core.config import DEFAULT_LATENT_PRESET, DEFAULT_PRESET, PRESETS, default_preset
 
 NAME = "evaluate-forks"
 HELP = "Error of the mined failure fork against the recorded true fork, per failure mode, preset and alignment."
@@ -14,8 +14,9 @@ HELP = "Error of the mined failure fork against the recorded true fork, per fail
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--repo-id", required=True)
     p.add_argument("--root", type=Path, required=True, help="local LeRobotDataset with true forks in its sidecar")
-    p.add_argument("--presets", nargs="+", default=[DEFAULT_PRESET], choices=sorted(PRESETS),
-                   help=f"detector presets (default {DEFAULT_PRESET}); auto always aligns by DTW")
+    p.add_argument("--presets", nargs="+", default=None, choices=sorted(PRESETS),
+                   help=f"detector presets (default {DEFAULT_PRESET}, {DEFAULT_LATENT_PRESET} with --space latent); "
+                        "auto always aligns by DTW")
     p.add_argument("--align", nargs="+", default=["time", "dtw"], choices=["time", "dtw"])
     p.add_argument("--space", choices=["state", "latent", "hybrid"], default="state")
     p.add_argument("--encoder", default=None)
@@ -32,6 +33,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args) -> int:
     from lerobot_fork.evaluation.fork_accuracy import evaluate_forks, write_fork_accuracy
 
+    if args.presets is None:
+        args.presets = [default_preset(args.space)]
     result = evaluate_forks(args.repo_id, args.root, tuple(args.presets), tuple(args.align), space=args.space,
                             encoder=args.encoder, encoder_weights=args.encoder_weights, cameras=args.cameras,
                             device=args.device, quaternion_continuity=not args.no_quaternion_continuity,

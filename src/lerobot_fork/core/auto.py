@@ -27,6 +27,13 @@ Per pair (failure f against its success s):
 4. Normalize: each component is divided by its `quantile` over the null (the command component by at least
    half its span: successes may never disagree in a command); e(i) = the largest normalized component,
    smoothed over `smooth_width` frames. On the null, e > 1 happens on about (1 - quantile) of the frames.
+0. Project (`phase_bins` > 0, the `auto_latent` preset for frozen-encoder latents): every observation is first
+   mapped onto the Fisher discriminant directions of the successes' time-normalized phase (each success frame's
+   t / (T - 1) in `phase_bins` bins; scikit-learn's LDA with Ledoit-Wolf shrinkage), learned on the successes
+   alone. Directions that move along the task and agree between successes at the same phase come first; the
+   many directions of an image embedding that tell episodes apart (lighting, texture, where the can stands) or
+   that are noise go. Steps 1-5 then run on the projection. Not for low-dimensional state, whose columns all
+   carry behaviour (docs/fork_accuracy.md: development numbers both ways).
 5. Detect: one-sided CUSUM S_i = max(0, S_(i-1) + e_i - 1). The height is the (1 - `false_alarm`) quantile of
    max_i S_i over the null pairs: at most that fraction of success-vs-success comparisons would be called
    forked. The fork is the first frame of the first excursion that reaches the height; no alarm: the first
@@ -40,6 +47,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numba
 import numpy as np
@@ -72,6 +80,7 @@ class AutoConfig(Knobs):
     min_prefix: int = 12  # a failure keeps max(min_prefix, tau_f) frames (clipped to its length)
     start_frames: int = 3  # an attempt's start (null partners, start offset): the median of its first frames
     rejoin: float = 0.05  # back inside the null (e <= 1) for this share of the median success length: rejoined
+    phase_bins: int = 0  # > 0: observations projected onto the successes' phase discriminants (step 0); 0: as they are
 
     def __post_init__(self):
         if not 0.5 <= self.quantile < 1.0 or not 0.0 < self.false_alarm < 1.0:
@@ -81,9 +90,14 @@ class AutoConfig(Knobs):
                 or self.min_prefix < 0 or self.start_frames < 1 or not 0.0 <= self.rejoin < 1.0:
             raise ForkError(f"action_eps, tolerances, min_prefix >= 0, smooth_width and start_frames >= 1, rejoin in "
                             f"[0, 1) required: {self}")
+        if isinstance(self.phase_bins, bool) or int(self.phase_bins) != self.phase_bins or self.phase_bins == 1 \
+                or self.phase_bins < 0:
+            raise ForkError(f"phase_bins must be 0 (no projection) or an integer >= 2, got {self.phase_bins!r}",
+                            key="phase_bins")
 
     detector = "auto"
     legacy = None  # hash = sha256 of every knob and the detector's name (knobs.py)
+    added: ClassVar[dict] = {"phase_bins": 0}  # so auto's hashes recorded before it stay valid
     align = "dtw"  # fixed: unconstrained DTW (reported beside the other detectors' alignment)
     min_length = 2  # shortest attempt the detector accepts
 
@@ -100,11 +114,24 @@ class Calibration:
     null_alarm_rate: float  # share of null pairs whose CUSUM reaches the height (<= false_alarm)
     rejoin_frames: int = 0  # frames inside the null after which a failure has rejoined the successes (0: never)
     extra: dict = field(default_factory=dict, compare=False)
+    projection: np.ndarray | None = field(default=None, compare=False)  # [D_raw, D] step 0's map (None: none)
 
     def as_report(self) -> dict:
-        return {"null_pairs": self.null_pairs, "null_alarm_rate": round(self.null_alarm_rate, 4),
-                "height": round(float(self.height), 4), "rejoin_frames": self.rejoin_frames,
-                "units": {c: round(float(u), 6) for c, u in zip(COMPONENTS, self.unit)}}
+        out = {"null_pairs": self.null_pairs, "null_alarm_rate": round(self.null_alarm_rate, 4),
+               "height": round(float(self.height), 4), "rejoin_frames": self.rejoin_frames,
+               "units": {c: round(float(u), 6) for c, u in zip(COMPONENTS, self.unit)}}
+        if self.projection is not None:
+            out["projection"] = list(self.projection.shape)
+        return out
+
+    def project(self, obs: np.ndarray) -> np.ndarray:
+        """Observations [T, D_raw] -> what the detector compares [T, D] (step 0; unchanged without a projection)."""
+        if self.projection is None:
+            return obs
+        if obs.shape[1] != self.projection.shape[0]:
+            raise ForkError(f"observations have {obs.shape[1]} columns, the calibration's projection "
+                            f"{self.projection.shape[0]}")
+        return np.ascontiguousarray(obs @ self.projection)
 
 
 def column_scales(frames: np.ndarray) -> np.ndarray:
@@ -364,6 +391,29 @@ def pair_components(os_, as_, of_, af_, obs_scale, act_scale, dir_cols, disc_col
     return components(xs, xf, a_s, a_f, lo, hi, dir_cols, disc_cols, eps, tol, tol_disc, start), lo, hi
 
 
+def phase_labels(length: int, bins: int) -> np.ndarray:
+    """[T] the phase bin of each frame of an attempt of `length` frames: t / (T - 1) in `bins` equal bins."""
+    return np.minimum((np.arange(length) / max(length - 1, 1) * bins).astype(np.int64), bins - 1)
+
+
+def phase_projection(obs: Sequence[np.ndarray], bins: int) -> np.ndarray:
+    """[D, m] the linear map of observations onto the Fisher discriminant directions of the successes' phase bins
+    (module doc, step 0), best first; m = min(bins present - 1, D). scikit-learn's LinearDiscriminantAnalysis
+    (eigen solver, Ledoit-Wolf shrinkage, so D may exceed what the frames could estimate alone)."""
+    from sklearn.discriminant_analysis import LinearDiscriminantAnalysis
+
+    x = np.concatenate(obs)
+    y = np.concatenate([phase_labels(len(o), bins) for o in obs])
+    if len(np.unique(y)) < 2:
+        raise ForkError(f"the phase projection needs successes of at least 2 frames, got lengths "
+                        f"{sorted({len(o) for o in obs})}")
+    if not np.any(x.std(axis=0) > 0):
+        raise ForkError("the phase projection needs an observation column that varies; every column is constant")
+    lda = LinearDiscriminantAnalysis(solver="eigen", shrinkage="auto").fit(x, y)
+    d = x.shape[1]
+    return lda.transform(np.eye(d)) - lda.transform(np.zeros((1, d)))  # linear part of its (affine) transform
+
+
 def _null_partners(initial: np.ndarray, scale: np.ndarray) -> np.ndarray:
     """[S] index of each success's nearest other success by scaled initial state."""
     x = initial / scale
@@ -381,6 +431,9 @@ def calibrate(successes, dir_cols, disc_cols, config: AutoConfig = AutoConfig())
     disc_cols = np.asarray(disc_cols, np.int64)
     obs = [np.ascontiguousarray(o, np.float64) for o, _ in successes]
     act = [np.ascontiguousarray(a, np.float64) for _, a in successes]
+    projection = phase_projection(obs, config.phase_bins) if config.phase_bins else None
+    if projection is not None:
+        obs = [np.ascontiguousarray(o @ projection) for o in obs]
     spread_o = column_scales(np.concatenate(obs))
     spread_a = column_scales(np.concatenate(act))
     partner = _null_partners(np.stack([start_state(o, config.start_frames) for o in obs]), spread_o)
@@ -409,14 +462,16 @@ def calibrate(successes, dir_cols, disc_cols, config: AutoConfig = AutoConfig())
     height = max(float(np.quantile(maxima, 1.0 - config.false_alarm, method="higher")), 1.0)
     rejoin = max(1, round(config.rejoin * float(np.median([len(o) for o in obs])))) if config.rejoin > 0 else 0
     return Calibration(obs_scale, act_scale, unit, height, len(obs), float(np.mean(maxima > height)), rejoin,
-                       {"partners": partner})
+                       {"partners": partner}, projection)
 
 
 def detect(os_, as_, of_, af_, calibration: Calibration, dir_cols, disc_cols, config: AutoConfig = AutoConfig(),
            with_state: bool = False):
     """One pair -> (tau_f, fallback, e [Tf], lo [Tf], hi [Tf]) (+ the normalized state component [Tf])."""
-    comp, lo, hi = pair_components(np.ascontiguousarray(os_, np.float64), np.ascontiguousarray(as_, np.float64),
-                                   np.ascontiguousarray(of_, np.float64), np.ascontiguousarray(af_, np.float64),
+    os_ = calibration.project(np.ascontiguousarray(os_, np.float64))
+    of_ = calibration.project(np.ascontiguousarray(of_, np.float64))
+    comp, lo, hi = pair_components(os_, np.ascontiguousarray(as_, np.float64),
+                                   of_, np.ascontiguousarray(af_, np.float64),
                                    calibration.obs_scale, calibration.act_scale, np.asarray(dir_cols, np.int64),
                                    np.asarray(disc_cols, np.int64), config.action_eps, config.tolerance,
                                    config.discrete_tolerance, config.start_frames)
@@ -474,6 +529,8 @@ def mine_auto(pairs: Sequence, config: AutoConfig = AutoConfig(), pair_ids: Sequ
                 firsts.setdefault(id(pairs[k][0]), (packed[0][off[k]:off[k + 1]], packed[1][off[k]:off[k + 1]]))
             successes = list(firsts.values())
         calibration = calibrate(successes, cont, disc, config)
+    if calibration.projection is not None:
+        packed = (calibration.project(packed[0]), packed[1], calibration.project(packed[2]), *packed[3:])
     flat = empty_signals(int(off[-1]))
     tau_s, tau_f = np.zeros(len(ts), np.int64), np.zeros(len(ts), np.int64)
     fallback = np.zeros(len(ts), np.bool_)

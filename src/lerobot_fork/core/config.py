@@ -12,7 +12,8 @@ from lerobot_fork.core.knobs import ALIGNMENTS, DTW_STEPS, Knobs, check_alignmen
 from lerobot_fork.core.onset import OnsetConfig
 from lerobot_fork.errors import ForkError
 
-__all__ = ["ALIGNMENTS", "DEFAULT_PRESET", "DTW_STEPS", "PRESETS", "SELECTIONS", "MinerConfig", "Preset",
+__all__ = ["ALIGNMENTS", "DEFAULT_LATENT_PRESET", "DEFAULT_PRESET", "DTW_STEPS", "PRESETS", "SELECTIONS", "MinerConfig", "Preset",
+           "default_preset",
            "get_preset"]
 
 SELECTIONS = ("earliest", "argmax_candidate", "argmax")
@@ -204,8 +205,24 @@ PRESETS["auto"] = Preset(
     "reach. Reads the action columns' roles (continuous, discrete). Not in the paper.",
 )
 
-# The preset a caller gets when it names none (docs/fork_accuracy.md has the numbers that decided it).
+# auto on frozen-encoder latents: the observations first projected onto the Fisher directions of the successes'
+# phase in 20 bins (5 % of the task each, the runtime monitor's phase bins), learned on the successes alone
+# (core/auto.py, step 0; docs/fork_accuracy.md has the development numbers that chose it).
+PRESETS["auto_latent"] = Preset(
+    "auto", AutoConfig(phase_bins=20), ACTION_ROLES,
+    "auto for image-embedding observations (--space latent): the latents projected onto the directions that tell "
+    "the successes' phase (20 time-normalized bins) apart, learned on the successes, then auto. Not in the paper.",
+)
+
+# The preset a caller gets when it names none (docs/fork_accuracy.md has the numbers that decided it), and the one
+# for observations from a frozen image encoder.
 DEFAULT_PRESET = "auto"
+DEFAULT_LATENT_PRESET = "auto_latent"
+
+
+def default_preset(space: str) -> str:
+    """The preset a caller gets without naming one: auto_latent where the observations are image latents only."""
+    return DEFAULT_LATENT_PRESET if space == "latent" else DEFAULT_PRESET
 
 
 def get_preset(name: str, **overrides):

@@ -4,7 +4,8 @@ Hashes are recorded beside curated data. Before each detector had its own config
 knob; a config's hash is still the hash of that old MinerConfig's dict (`_OLD_MINER`, updated by the config's
 knobs and by the values its presets had for the knobs it no longer has, `legacy`), with the knobs added after
 the paper's set dropped where they equal their old defaults. So every hash written before stays valid. The auto
-detector (`legacy = None`) hashes its own knobs and its name.
+detector (`legacy = None`) hashes its own knobs and its name, less the knobs added later (`added`) where they
+equal their defaults.
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ class Knobs:
 
     detector: ClassVar[str] = ""
     legacy: ClassVar[dict | None] = {}
+    added: ClassVar[dict] = {}  # knobs added after the detector's hashes were first recorded, at their defaults
 
     @classmethod
     def knobs(cls) -> tuple[str, ...]:
@@ -55,7 +57,7 @@ class Knobs:
     def hash(self) -> str:
         """Stable short hash of every knob, recorded beside curated data (module doc)."""
         if self.legacy is None:
-            d = self.to_dict()
+            d = {k: v for k, v in self.to_dict().items() if k not in self.added or v != self.added[k]}
         else:
             d = {**_OLD_MINER, **self.legacy, **dataclasses.asdict(self)}
             d = {k: v for k, v in d.items() if k not in _LATER_KNOBS or v != _LATER_KNOBS[k]}

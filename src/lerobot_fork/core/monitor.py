@@ -64,6 +64,10 @@ class MonitorConfig:
         if self.phase_bins < 0 or not 0.0 < self.dwell_quantile <= 1.0:
             raise ForkError(f"phase_bins >= 0 and dwell_quantile in (0, 1] required, got {self.phase_bins}, "
                             f"{self.dwell_quantile}")
+        if self.detector.phase_bins:
+            raise ForkError("the monitor compares observations as they are: its detector config must have "
+                            f"phase_bins 0 (the auto detector's projection), got {self.detector.phase_bins}",
+                            key="detector.phase_bins")
 
 
 @dataclass(frozen=True)

@@ -25,7 +25,7 @@ import numpy as np
 
 from lerobot_fork import __version__
 from lerobot_fork.core import FailureForks, MinerConfig, apply_rule, get_preset
-from lerobot_fork.core.config import DEFAULT_PRESET
+from lerobot_fork.core.config import default_preset
 from lerobot_fork.curation import stream
 from lerobot_fork.curation.memory import release_freed_memory
 from lerobot_fork.curation.pairs import pair_episodes
@@ -47,7 +47,7 @@ DEFAULT_FEATURES = ("timestamp", "frame_index", "episode_index", "index", "task_
 class CurateConfig:
     rule: str = "cop_prefix"  # cop_prefix | bc_all | bc_success | bc_success_equal_transitions | midpoint_prefix |
     #                           shuffled_prefix | global_median_prefix | mismatched_fork_prefix | late+K
-    preset: str = DEFAULT_PRESET  # detector preset (lerobot_fork.core.config.PRESETS): auto, paper, ...
+    preset: str | None = None  # detector preset (core.config.PRESETS): auto, paper, ...; None: default_preset(space)
     align: str | None = None  # time | dtw; None = the preset's
     chunk: int | None = None  # H of the action chunks; None = the preset's
     future: int | None = None  # Delta of the future-state divergence; None = the preset's
@@ -69,6 +69,10 @@ class CurateConfig:
     action_keys: tuple | None = None  # action features; None = action
     quaternion_columns: tuple | None = None  # 'feature:index' starts of quaternion blocks; None = from the data
     discrete_action_columns: tuple | None = None  # 'feature:index' discrete action columns; None = from the data
+
+    def __post_init__(self):
+        if self.preset is None:  # auto; auto_latent on image latents
+            object.__setattr__(self, "preset", default_preset(self.space))
 
     def miner(self):
         """The preset's detector config with align, chunk, future, min_prefix where given (ForkError naming a knob

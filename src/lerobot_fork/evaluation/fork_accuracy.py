@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 
 from lerobot_fork.core import get_preset
-from lerobot_fork.core.config import DEFAULT_PRESET
+from lerobot_fork.core.config import default_preset
 from lerobot_fork.core.detectors import mine
 from lerobot_fork.curation.pairs import pair_episodes
 from lerobot_fork.errors import ForkError
@@ -57,7 +57,7 @@ def summarize_errors(errors: np.ndarray, truth: np.ndarray | None = None, keep: 
 TRUTHS = ("command_fork", "true_fork")
 
 
-def evaluate_forks(repo_id: str, root: Path, presets=(DEFAULT_PRESET,), aligns=("time", "dtw"), *, space="state",
+def evaluate_forks(repo_id: str, root: Path, presets=None, aligns=("time", "dtw"), *, space="state",
                    encoder=None, encoder_weights=None, cameras=None, device="cpu", quaternion_continuity=True,
                    truth="command_fork", progress=True) -> ForkAccuracy:
     from lerobot_fork.curation.observations import mining_arrays
@@ -65,6 +65,7 @@ def evaluate_forks(repo_id: str, root: Path, presets=(DEFAULT_PRESET,), aligns=(
     from lerobot_fork.latent.observation_space import open_dataset
 
     root = Path(root)
+    presets = (default_preset(space),) if presets is None else presets
     dataset = open_dataset(root, repo_id)
     sidecar = read_sidecar(root)
     records = sidecar["episodes"]
