@@ -3,7 +3,8 @@
 # development and test files of issue 13: generates and converts each file when it is missing (outputs/, about
 # 2-5 min per 100 pairs on 2 cores), runs evaluate-forks into docs/results/acc_auto_<file>/ (tables, plot,
 # record.json with the code revision), then rebuilds docs/results/acc_auto.md.
-#   bash scripts/fork_accuracy_auto.sh
+#   bash scripts/fork_accuracy_auto.sh            # every file
+#   bash scripts/fork_accuracy_auto.sh rendered   # only the rendered pairs (state, latents), then the tables
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export HF_HUB_OFFLINE=1 MUJOCO_GL=egl PYOPENGL_PLATFORM=egl
@@ -40,6 +41,8 @@ robomimic_obs() {  # name: its states replayed by robomimic's dataset_states_to_
   echo "done $1 robomimic obs"
 }
 mkdir -p outputs/gen outputs/ds
+only=${1:-all}
+if [ "$only" = all ]; then
 run scripted_mixed_s0 scripted 0 $SCRIPTED   # development
 run scripted_toss_s1 scripted 1 toss         # development
 # development since session 19 (seeds 0 and 1 are saturated); the file it read is committed, since another
@@ -64,8 +67,9 @@ if [ -d outputs/ds/operator_mixed_s20 ]; then
     --presets auto action_cusum_can action_onset_can paper --align time dtw \
     --out docs/results/acc_auto_operator_mixed_s20 > /dev/null
 fi
+fi
 # rendered pairs (40, seed 4, agentview + eye-in-hand 84x84; ~10-20 min to render here): auto on state and on
-# frozen-encoder latents (random_conv, 2 x 512-d)
+# frozen-encoder latents (random_conv, 2 x 512-d), there also auto_latent (the default with --space latent)
 img=scripted_img_s4
 if [ ! -f outputs/gen/$img.hdf5 ]; then
   $LF generate can-paired --pairs 40 --seed 4 --failure-modes $SCRIPTED --images --out outputs/gen/$img.hdf5 \
@@ -74,9 +78,10 @@ fi
 [ -d outputs/ds/$img ] || $LF convert robomimic --hdf5 outputs/gen/$img.hdf5 --repo-id local/$img --root outputs/ds/$img > /dev/null
 $LF evaluate-forks --repo-id local/$img --root outputs/ds/$img --presets auto paper --align time dtw \
   --out docs/results/acc_auto_${img}_state > /dev/null
-$LF evaluate-forks --repo-id local/$img --root outputs/ds/$img --presets auto paper --align time dtw \
+$LF evaluate-forks --repo-id local/$img --root outputs/ds/$img --presets auto_latent auto paper --align time dtw \
   --space latent --encoder random_conv --out docs/results/acc_auto_${img}_latent > /dev/null
 echo "done $img"
+if [ "$only" = all ]; then
 # a file whose observations come out of robomimic's own dataset_states_to_obs.py (states replayed in robomimic's
 # env wrapper; 100 new scripted pairs, seed 6), the labels copied over, then converted like any RoboMimic file
 [ -f outputs/gen/scripted_mixed_s6.hdf5 ] || $LF generate can-paired --pairs 100 --seed 6 --failure-modes $SCRIPTED \
@@ -88,5 +93,6 @@ robomimic_obs scripted_mixed_s6
 $LF evaluate-forks --repo-id local/scripted_mixed_s6 --root outputs/ds/scripted_mixed_s6 --presets auto \
   action_cusum_can action_onset_can paper --align time dtw --out docs/results/acc_auto_scripted_mixed_s6 > /dev/null
 echo "done s6"
+fi
 .venv/bin/python scripts/fork_accuracy_tables.py > /dev/null
 echo "docs/results/acc_auto.md rebuilt"

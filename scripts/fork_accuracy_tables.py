@@ -35,23 +35,28 @@ FILES = {
     "scripted_mixed_s6": ("test (control: the same pairs, the generator's own observations)", "3 times (v2-v4)"),
     "scripted_mixed_s6_robomimic_obs": ("test (observations from robomimic's dataset_states_to_obs.py)",
                                         "3 times (v2-v4)"),
-    "scripted_img_s4_state": ("test (rendered pairs, state space)", "3 times (v2-v4)"),
-    "scripted_img_s4_latent": ("test (rendered pairs, random_conv latents)", "3 times (v2-v4)"),
+    "scripted_img_s4_state": ("test (rendered pairs, state space)", "4 times (v2-v5)"),
+    "scripted_img_s4_latent": ("test (rendered pairs, random_conv latents)", "4 times (v2-v5; auto_latent once)"),
 }
-ROWS = (("auto", "dtw"), ("action_cusum_can", "dtw"), ("action_onset_can", "dtw"), ("paper", "time"))
+ROWS = (("auto_latent", "dtw"), ("auto", "dtw"), ("action_cusum_can", "dtw"), ("action_onset_can", "dtw"),
+        ("paper", "time"))
 
 
 def _fmt(v):
     return f"{v:.2f}" if isinstance(v, float) and not float(v).is_integer() else str(int(v)) if isinstance(v, float) else str(v)
 
 
-def _moved(old_path, labels, new_path) -> list[str]:
-    """Per file, the auto forks that differ between two folders of per-pair results, and both within-8 shares."""
+def _moved(old_path, labels, new_path, presets=("auto", "auto")) -> list[str]:
+    """Per file, the forks of presets[0] in one folder of per-pair results that differ from presets[1]'s in another,
+    and both within-8 shares."""
     out = []
     for name in FILES:
         old, new = old_path(name), new_path(name)
         if old.exists() and new.exists():
-            a, b = (pd.read_csv(p).query("preset == 'auto' and align == 'dtw'").set_index("pair_id") for p in (old, new))
+            a, b = (pd.read_csv(p).query(f"preset == '{preset}' and align == 'dtw'").set_index("pair_id")
+                    for p, preset in zip((old, new), presets, strict=True))
+            if a.empty or b.empty:
+                continue
             moved = a.index[a.tau_f != b.tau_f.reindex(a.index)]
             within = [float((x.error.abs() <= 8).mean()) for x in (a, b)]
             late = [float((x.error > 8).mean()) for x in (a, b)]
@@ -60,6 +65,12 @@ def _moved(old_path, labels, new_path) -> list[str]:
                        + f"); within 8 {labels[0]} {within[0]:.2f}, {labels[1]} {within[1]:.2f}; late > 8 "
                        f"{labels[0]} {late[0]:.2f}, {labels[1]} {late[1]:.2f}")
     return out
+
+
+def _v4(name: str) -> Path:
+    """The v4 forks of a file: kept in acc_auto_v4/ where a later look rewrote its folder."""
+    kept = RESULTS / "acc_auto_v4" / f"{name}.per_pair.csv"
+    return kept if kept.exists() else RESULTS / f"acc_auto_{name}" / "per_pair.csv"
 
 
 def build() -> str:
@@ -95,7 +106,14 @@ def build() -> str:
     lines += ["", "Before an excursion could restart after the failure rejoined the successes (v3, c51f600, "
               "`acc_auto_v3/`) against now (v4): forks that moved", ""]
     lines += _moved(lambda name: RESULTS / "acc_auto_v3" / f"{name}.per_pair.csv", ("v3", "v4"),
+                    _v4)
+    lines += ["", ("The rendered test file's last look with auto (v4, session 21, `acc_auto_v4/`) against auto there "
+                   "now (v5, session 24: a new build of the file) and against auto_latent (the default with --space "
+                   "latent since session 24): forks that moved"), ""]
+    lines += _moved(lambda name: RESULTS / "acc_auto_v4" / f"{name}.per_pair.csv", ("v4 auto", "v5 auto"),
                     lambda name: RESULTS / f"acc_auto_{name}" / "per_pair.csv")
+    lines += _moved(lambda name: RESULTS / "acc_auto_v4" / f"{name}.per_pair.csv", ("v4 auto", "v5 auto_latent"),
+                    lambda name: RESULTS / f"acc_auto_{name}" / "per_pair.csv", ("auto", "auto_latent"))
     lines.append("")
     for name in FILES:
         rec = RESULTS / f"acc_auto_{name}" / "record.json"

@@ -6,6 +6,14 @@ successes at the same phase come first, and directions that tell episodes apart 
 Variants: auto on the projection alone, the alignment from the projection and the divergence from the full latents.
 
     .venv/bin/python scripts/dev/auto_latent_phase.py outputs/ds/scripted_img_s5 --dims 4 8 16 --bins 20
+
+--table OUT writes, for each file given, the package's own auto on the state and on the latents, and auto with
+`phase_bins` 10-40 on the latents (20: the auto_latent preset), as docs/results/auto_latent_phase_dev.md:
+
+    .venv/bin/python scripts/dev/auto_latent_phase.py outputs/ds/scripted_img_s5 outputs/ds/scripted_img_s10 \
+        --table docs/results/auto_latent_phase_dev.md
+(the rendered development files: seed 5 as scripts/dev/auto_latent_diag.py makes it, seed 10 the same way with
+--seed 10; seed 4 is the test file)
 """
 
 from __future__ import annotations
@@ -118,7 +126,31 @@ def evaluate(S, align, cmp, cfg, weights=None):
     return summarize_errors(np.array(err)), height
 
 
+def table(roots, out: Path):
+    import auto_dev
+
+    lines = ["# auto_latent on random_conv latents: development files only", "",
+             "Written by `scripts/dev/auto_latent_phase.py ... --table` (the package's auto, `AutoConfig(phase_bins=...)`). "
+             "Against the command fork; within 8, late > 8 (share of failures), median |error|, worst early / late, "
+             "CUSUM height.", "",
+             "| file | space | phase_bins | within 8 | late > 8 | median | worst early | worst late | height |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for root in roots:
+        for space, bins in (("state", 0), ("latent", 0), ("latent", 10), ("latent", 20), ("latent", 30), ("latent", 40)):
+            data = auto_dev.load(root, space)
+            cal, _, res = auto_dev.run(data, {"phase_bins": bins})
+            d = res["all"]
+            mark = " (auto_latent)" if bins == 20 else ""
+            lines.append(f"| {root.name} | {space} | {bins}{mark} | {d['within_8']:.2f} | {d['late_8']:.2f} | "
+                         f"{d['median_abs']:.1f} | {d['worst_early']} | {d['worst_late']} | {cal.height:.2f} |")
+            print(lines[-1], flush=True)
+    out.write_text("\n".join(lines) + "\n")
+
+
 def main():
+    if "--table" in sys.argv:
+        k = sys.argv.index("--table")
+        return table([Path(r) for r in sys.argv[1:k]], Path(sys.argv[k + 1]))
     ap = argparse.ArgumentParser()
     ap.add_argument("root", type=Path)
     ap.add_argument("--dims", type=int, nargs="+", default=[4, 8, 16])
