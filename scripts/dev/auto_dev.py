@@ -100,7 +100,8 @@ def trace(data, cal, settings, pid, tau, dir_cols, disc_cols=(6,)):
 
     cfg = AutoConfig(**settings)
     (s, f), = [(s, f) for p, s, f in data["pairs"] if p == pid]
-    comp, lo, hi = pair_components(data["obs"][s], data["act"][s], data["obs"][f], data["act"][f], cal.obs_scale,
+    comp, lo, hi = pair_components(cal.project(data["obs"][s]), data["act"][s], cal.project(data["obs"][f]),
+                                   data["act"][f], cal.obs_scale,
                                    cal.act_scale, np.asarray(dir_cols), np.asarray(disc_cols), cfg.action_eps,
                                    cfg.tolerance, cfg.discrete_tolerance, cfg.start_frames)
     z = comp / np.where(cal.unit > 0, cal.unit, 1.0)
