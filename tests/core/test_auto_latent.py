@@ -82,6 +82,20 @@ def test_the_projection_is_part_of_the_calibration():
         detect(arrays[0][0][:, :5], arrays[0][1], arrays[0][2][:, :5], arrays[0][3], a.calibration, (0, 1, 2), ())
 
 
+def test_the_projection_is_fitted_on_at_most_phase_frames_frames():
+    task = embedded_task(2)
+    succ = [p[0] for p in task]
+    total = sum(len(o) for o in succ)
+    np.testing.assert_array_equal(phase_projection(succ, 20, max_frames=total), phase_projection(succ, 20))
+    small = phase_projection(succ, 20, max_frames=total // 4)  # every 4th frame
+    assert small.shape == (128, 19) and not np.allclose(small, phase_projection(succ, 20))
+    batch, err = _errors(task, LATENT.replace(phase_frames=total // 4))
+    assert err.max() <= 2 and np.median(np.abs(err)) == 0, err
+    assert LATENT.replace(phase_frames=20_000).hash() == LATENT.hash() != LATENT.replace(phase_frames=500).hash()
+    with pytest.raises(ForkError, match="phase_frames"):
+        AutoConfig(phase_frames=1)
+
+
 def test_presets_hashes_and_refusals():
     assert PRESETS["auto_latent"].detector == "auto" and get_preset("auto_latent").phase_bins == 20
     assert get_preset("auto").phase_bins == 0

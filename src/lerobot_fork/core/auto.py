@@ -81,6 +81,7 @@ class AutoConfig(Knobs):
     start_frames: int = 3  # an attempt's start (null partners, start offset): the median of its first frames
     rejoin: float = 0.05  # back inside the null (e <= 1) for this share of the median success length: rejoined
     phase_bins: int = 0  # > 0: observations projected onto the successes' phase discriminants (step 0); 0: as they are
+    phase_frames: int = 20_000  # ... fitted on at most this many success frames (every k-th of each success)
 
     def __post_init__(self):
         if not 0.5 <= self.quantile < 1.0 or not 0.0 < self.false_alarm < 1.0:
@@ -94,10 +95,12 @@ class AutoConfig(Knobs):
                 or self.phase_bins < 0:
             raise ForkError(f"phase_bins must be 0 (no projection) or an integer >= 2, got {self.phase_bins!r}",
                             key="phase_bins")
+        if isinstance(self.phase_frames, bool) or int(self.phase_frames) != self.phase_frames or self.phase_frames < 2:
+            raise ForkError(f"phase_frames must be an integer >= 2, got {self.phase_frames!r}", key="phase_frames")
 
     detector = "auto"
     legacy = None  # hash = sha256 of every knob and the detector's name (knobs.py)
-    added: ClassVar[dict] = {"phase_bins": 0}  # so auto's hashes recorded before it stay valid
+    added: ClassVar[dict] = {"phase_bins": 0, "phase_frames": 20_000}  # so hashes recorded before them stay valid
     align = "dtw"  # fixed: unconstrained DTW (reported beside the other detectors' alignment)
     min_length = 2  # shortest attempt the detector accepts
 
@@ -396,14 +399,18 @@ def phase_labels(length: int, bins: int) -> np.ndarray:
     return np.minimum((np.arange(length) / max(length - 1, 1) * bins).astype(np.int64), bins - 1)
 
 
-def phase_projection(obs: Sequence[np.ndarray], bins: int) -> np.ndarray:
+def phase_projection(obs: Sequence[np.ndarray], bins: int, max_frames: int = 20_000) -> np.ndarray:
     """[D, m] the linear map of observations onto the Fisher discriminant directions of the successes' phase bins
     (module doc, step 0), best first; m = min(bins present - 1, D). scikit-learn's LinearDiscriminantAnalysis
-    (eigen solver, Ledoit-Wolf shrinkage, so D may exceed what the frames could estimate alone)."""
+    (eigen solver, Ledoit-Wolf shrinkage, so D may exceed what the frames could estimate alone), fitted on every
+    k-th frame of each success, k the smallest stride that keeps at most `max_frames` (memory: a few copies of
+    the frames fitted on; 600 successes of 150 frames x 1024 took 3.8 GB peak and 16 s in full, 1.5 GB with the
+    0.74 GB input and 4 s at 20,000 frames)."""
     from sklearn.discriminant_analysis import LinearDiscriminantAnalysis
 
-    x = np.concatenate(obs)
-    y = np.concatenate([phase_labels(len(o), bins) for o in obs])
+    stride = max(1, math.ceil(sum(len(o) for o in obs) / max_frames))
+    x = np.concatenate([o[::stride] for o in obs])
+    y = np.concatenate([phase_labels(len(o), bins)[::stride] for o in obs])
     if len(np.unique(y)) < 2:
         raise ForkError(f"the phase projection needs successes of at least 2 frames, got lengths "
                         f"{sorted({len(o) for o in obs})}")
@@ -431,7 +438,7 @@ def calibrate(successes, dir_cols, disc_cols, config: AutoConfig = AutoConfig())
     disc_cols = np.asarray(disc_cols, np.int64)
     obs = [np.ascontiguousarray(o, np.float64) for o, _ in successes]
     act = [np.ascontiguousarray(a, np.float64) for _, a in successes]
-    projection = phase_projection(obs, config.phase_bins) if config.phase_bins else None
+    projection = phase_projection(obs, config.phase_bins, config.phase_frames) if config.phase_bins else None
     if projection is not None:
         obs = [np.ascontiguousarray(o @ projection) for o in obs]
     spread_o = column_scales(np.concatenate(obs))
