@@ -89,7 +89,7 @@ def test_the_projection_is_fitted_on_at_most_phase_frames_frames():
     np.testing.assert_array_equal(phase_projection(succ, 20, max_frames=total), phase_projection(succ, 20))
     small = phase_projection(succ, 20, max_frames=total // 4)  # every 4th frame
     assert small.shape == (128, 19) and not np.allclose(small, phase_projection(succ, 20))
-    batch, err = _errors(task, LATENT.replace(phase_frames=total // 4))
+    _, err = _errors(task, LATENT.replace(phase_frames=total // 4))
     assert err.max() <= 2 and np.median(np.abs(err)) == 0, err
     assert LATENT.replace(phase_frames=20_000).hash() == LATENT.hash() != LATENT.replace(phase_frames=500).hash()
     with pytest.raises(ForkError, match="phase_frames"):
