@@ -8,6 +8,13 @@ with its success; the distribution of that divergence sets every unit the detect
 constant in any dataset's units and no column index.
 
 Per pair (failure f against its success s):
+0. Project (`phase_bins` > 0, the `auto_latent` preset for frozen-encoder latents): every observation is first
+   mapped onto the Fisher discriminant directions of the successes' time-normalized phase (each success frame's
+   t / (T - 1) in `phase_bins` bins; scikit-learn's LDA with Ledoit-Wolf shrinkage), learned on the successes
+   alone. Directions that move along the task and agree between successes at the same phase come first; the
+   many directions of an image embedding that tell episodes apart (lighting, texture, where the can stands) or
+   that are noise go. Steps 1-5 then run on the projection. Not for low-dimensional state, whose columns all
+   carry behaviour (docs/fork_accuracy.md: development numbers both ways).
 1. Scale: every observation and continuous action column is divided by its null unit, the `quantile` of its
    aligned success-vs-success difference (the null pairs are first aligned on the columns' spreads,
    `column_scales`), so a column in millimetres and the same column in metres give the same fork, and a column
@@ -27,13 +34,6 @@ Per pair (failure f against its success s):
 4. Normalize: each component is divided by its `quantile` over the null (the command component by at least
    half its span: successes may never disagree in a command); e(i) = the largest normalized component,
    smoothed over `smooth_width` frames. On the null, e > 1 happens on about (1 - quantile) of the frames.
-0. Project (`phase_bins` > 0, the `auto_latent` preset for frozen-encoder latents): every observation is first
-   mapped onto the Fisher discriminant directions of the successes' time-normalized phase (each success frame's
-   t / (T - 1) in `phase_bins` bins; scikit-learn's LDA with Ledoit-Wolf shrinkage), learned on the successes
-   alone. Directions that move along the task and agree between successes at the same phase come first; the
-   many directions of an image embedding that tell episodes apart (lighting, texture, where the can stands) or
-   that are noise go. Steps 1-5 then run on the projection. Not for low-dimensional state, whose columns all
-   carry behaviour (docs/fork_accuracy.md: development numbers both ways).
 5. Detect: one-sided CUSUM S_i = max(0, S_(i-1) + e_i - 1). The height is the (1 - `false_alarm`) quantile of
    max_i S_i over the null pairs: at most that fraction of success-vs-success comparisons would be called
    forked. The fork is the first frame of the first excursion that reaches the height; no alarm: the first

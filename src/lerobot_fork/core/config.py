@@ -12,9 +12,8 @@ from lerobot_fork.core.knobs import ALIGNMENTS, DTW_STEPS, Knobs, check_alignmen
 from lerobot_fork.core.onset import OnsetConfig
 from lerobot_fork.errors import ForkError
 
-__all__ = ["ALIGNMENTS", "DEFAULT_LATENT_PRESET", "DEFAULT_PRESET", "DTW_STEPS", "PRESETS", "SELECTIONS", "MinerConfig", "Preset",
-           "default_preset",
-           "get_preset"]
+__all__ = ["ALIGNMENTS", "DEFAULT_LATENT_PRESET", "DEFAULT_PRESET", "DTW_STEPS", "PRESETS", "SELECTIONS", "MinerConfig",
+           "Preset", "default_preset", "get_preset"]
 
 SELECTIONS = ("earliest", "argmax_candidate", "argmax")
 
