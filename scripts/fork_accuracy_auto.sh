@@ -4,7 +4,7 @@
 # 2-5 min per 100 pairs on 2 cores), runs evaluate-forks into docs/results/acc_auto_<file>/ (tables, plot,
 # record.json with the code revision), then rebuilds docs/results/acc_auto.md.
 #   bash scripts/fork_accuracy_auto.sh            # every file
-#   bash scripts/fork_accuracy_auto.sh rendered   # only the rendered pairs (state, latents), then the tables
+#   bash scripts/fork_accuracy_auto.sh rendered   # only the rendered pairs (state, latents, hybrid), then the tables
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export HF_HUB_OFFLINE=1 MUJOCO_GL=egl PYOPENGL_PLATFORM=egl
@@ -80,6 +80,9 @@ $LF evaluate-forks --repo-id local/$img --root outputs/ds/$img --presets auto pa
   --out docs/results/acc_auto_${img}_state > /dev/null
 $LF evaluate-forks --repo-id local/$img --root outputs/ds/$img --presets auto_latent auto paper --align time dtw \
   --space latent --encoder random_conv --out docs/results/acc_auto_${img}_latent > /dev/null
+# hybrid: the state block and the latent block (auto_latent is the default there too since session 24)
+$LF evaluate-forks --repo-id local/$img --root outputs/ds/$img --presets auto_latent auto paper --align time dtw \
+  --space hybrid --encoder random_conv --out docs/results/acc_auto_${img}_hybrid > /dev/null
 echo "done $img"
 if [ "$only" = all ]; then
 # a file whose observations come out of robomimic's own dataset_states_to_obs.py (states replayed in robomimic's

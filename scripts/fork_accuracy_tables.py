@@ -37,6 +37,7 @@ FILES = {
                                         "3 times (v2-v4)"),
     "scripted_img_s4_state": ("test (rendered pairs, state space)", "4 times (v2-v5)"),
     "scripted_img_s4_latent": ("test (rendered pairs, random_conv latents)", "4 times (v2-v5; auto_latent once)"),
+    "scripted_img_s4_hybrid": ("test (rendered pairs, state + random_conv latents)", "once with auto (v5)"),
 }
 ROWS = (("auto_latent", "dtw"), ("auto", "dtw"), ("action_cusum_can", "dtw"), ("action_onset_can", "dtw"),
         ("paper", "time"))

@@ -33,7 +33,7 @@ def load(root: Path, space: str = "state"):
     sc = read_sidecar(root)
     recs = sc["episodes"]
     pairs = pair_episodes(recs).pairs
-    obs, act = mining_arrays(ds, sc, space=space, encoder="random_conv" if space == "latent" else None,
+    obs, act = mining_arrays(ds, sc, space=space, encoder="random_conv" if space in ("latent", "hybrid") else None,
                              progress=False)
     data = {"obs": obs, "act": act, "pairs": [(p[0], p[1], p[2]) for p in pairs],
             "records": {r["episode_index"]: r for r in recs}}
@@ -67,7 +67,7 @@ def main():
     ap.add_argument("--set", nargs="*", default=[])
     ap.add_argument("--dir-cols", default="0,1,2,3,4,5")
     ap.add_argument("--misses", action="store_true")
-    ap.add_argument("--space", default="state", choices=["state", "latent"])
+    ap.add_argument("--space", default="state", choices=["state", "latent", "hybrid"])
     ap.add_argument("--trace", type=int, nargs="*", default=[], metavar="PAIR")
     ap.add_argument("--partners", default=None, metavar="COLS", help="e.g. 16,17,18 (the can position of Can)")
     args = ap.parse_args()

@@ -7,8 +7,9 @@ Variants: auto on the projection alone, the alignment from the projection and th
 
     .venv/bin/python scripts/dev/auto_latent_phase.py outputs/ds/scripted_img_s5 --dims 4 8 16 --bins 20
 
---table OUT writes, for each file given, the package's own auto on the state and on the latents, and auto with
-`phase_bins` 10-40 on the latents (20: the auto_latent preset), as docs/results/auto_latent_phase_dev.md:
+--table OUT writes, for each file given, the package's own auto on the state and on the latents, auto with
+`phase_bins` 10-40 on the latents (20: the auto_latent preset), and auto with 0 and 20 phase bins in the hybrid
+space (state and latent blocks), as docs/results/auto_latent_phase_dev.md:
 
     .venv/bin/python scripts/dev/auto_latent_phase.py outputs/ds/scripted_img_s5 outputs/ds/scripted_img_s10 \
         --table docs/results/auto_latent_phase_dev.md
@@ -136,7 +137,8 @@ def table(roots, out: Path):
              "| file | space | phase_bins | within 8 | late > 8 | median | worst early | worst late | height |",
              "|---|---|---|---|---|---|---|---|---|"]
     for root in roots:
-        for space, bins in (("state", 0), ("latent", 0), ("latent", 10), ("latent", 20), ("latent", 30), ("latent", 40)):
+        for space, bins in (("state", 0), ("latent", 0), ("latent", 10), ("latent", 20), ("latent", 30), ("latent", 40),
+                            ("hybrid", 0), ("hybrid", 20)):
             data = auto_dev.load(root, space)
             cal, _, res = auto_dev.run(data, {"phase_bins": bins})
             d = res["all"]

@@ -102,7 +102,7 @@ def test_the_projection_is_fitted_on_at_most_phase_frames_frames():
 def test_presets_hashes_and_refusals():
     assert PRESETS["auto_latent"].detector == "auto" and get_preset("auto_latent").phase_bins == 20
     assert get_preset("auto").phase_bins == 0
-    assert default_preset("latent") == "auto_latent" and default_preset("state") == default_preset("hybrid") == "auto"
+    assert default_preset("latent") == default_preset("hybrid") == "auto_latent" and default_preset("state") == "auto"
     # the knob added at its default leaves auto's recorded hash as it was; set, it changes it
     assert AutoConfig().hash() == AutoConfig(phase_bins=0).hash() != LATENT.hash()
     assert "phase_bins" in AutoConfig().to_dict()

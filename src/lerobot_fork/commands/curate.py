@@ -26,7 +26,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rule", type=_rule, default="cop_prefix",
                    help=f"curation rule: {', '.join(RULES)} or late+K (K an integer >= 0)")
     p.add_argument("--preset", default=None, choices=sorted(PRESETS),
-                   help=f"fork detector preset (default {DEFAULT_PRESET}, {DEFAULT_LATENT_PRESET} with --space latent; "
+                   help=f"fork detector preset (default {DEFAULT_PRESET}, {DEFAULT_LATENT_PRESET} with --space latent or hybrid; "
                         "paper: the paper's rule as published)")
     p.add_argument("--align", choices=["time", "dtw"], default=None, help="override the preset's alignment")
     p.add_argument("--chunk", type=_positive, default=None,

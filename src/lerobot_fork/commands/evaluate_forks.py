@@ -15,7 +15,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--repo-id", required=True)
     p.add_argument("--root", type=Path, required=True, help="local LeRobotDataset with true forks in its sidecar")
     p.add_argument("--presets", nargs="+", default=None, choices=sorted(PRESETS),
-                   help=f"detector presets (default {DEFAULT_PRESET}, {DEFAULT_LATENT_PRESET} with --space latent); "
+                   help=f"detector presets (default {DEFAULT_PRESET}, {DEFAULT_LATENT_PRESET} with --space latent or hybrid); "
                         "auto always aligns by DTW")
     p.add_argument("--align", nargs="+", default=["time", "dtw"], choices=["time", "dtw"])
     p.add_argument("--space", choices=["state", "latent", "hybrid"], default="state")

@@ -220,8 +220,9 @@ DEFAULT_LATENT_PRESET = "auto_latent"
 
 
 def default_preset(space: str) -> str:
-    """The preset a caller gets without naming one: auto_latent where the observations are image latents only."""
-    return DEFAULT_LATENT_PRESET if space == "latent" else DEFAULT_PRESET
+    """The preset a caller gets without naming one: auto_latent where the observations hold image latents (latent,
+    hybrid: there the latent block swamps the state for auto, docs/fork_accuracy.md), auto on state."""
+    return DEFAULT_LATENT_PRESET if space in ("latent", "hybrid") else DEFAULT_PRESET
 
 
 def get_preset(name: str, **overrides):

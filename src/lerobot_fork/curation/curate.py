@@ -71,7 +71,7 @@ class CurateConfig:
     discrete_action_columns: tuple | None = None  # 'feature:index' discrete action columns; None = from the data
 
     def __post_init__(self):
-        if self.preset is None:  # auto; auto_latent on image latents
+        if self.preset is None:  # auto; auto_latent where the observations hold image latents
             object.__setattr__(self, "preset", default_preset(self.space))
 
     def miner(self):
