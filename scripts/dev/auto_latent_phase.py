@@ -20,6 +20,7 @@ space (state and latent blocks), as docs/results/auto_latent_phase_dev.md:
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -27,6 +28,7 @@ import numpy as np
 from scipy.linalg import eigh
 
 sys.path.insert(0, str(Path(__file__).parent))
+import auto_dev
 from auto_dev import load
 
 from lerobot_fork.core import auto as A
@@ -59,22 +61,9 @@ def phase_directions(episodes, bins, shrink, var_keep):
 
 
 def auto(S, obs, cfg):
-    """auto itself on observations obs [ep -> [T, D]]."""
-    succ = sorted({s for _, s, _ in S["pairs"]})
-    cal = A.calibrate([(obs[s], S["act"][s]) for s in succ], CONT, DISC, cfg)
-    err = [A.detect(obs[s], S["act"][s], obs[f], S["act"][f], cal, CONT, DISC, cfg)[0] - S["records"][f]["command_fork"]
-           for _, s, f in S["pairs"]]
-    return summarize_errors(np.array(err)), cal.height
-
-
-def sklearn_phase(episodes, bins):
-    """scikit-learn's Fisher LDA of phase bins, Ledoit-Wolf shrinkage (solver eigen) -> a transform."""
-    from sklearn.discriminant_analysis import LinearDiscriminantAnalysis
-
-    x = np.concatenate(episodes)
-    y = np.concatenate([np.minimum((np.arange(len(e)) / max(len(e) - 1, 1) * bins).astype(int), bins - 1)
-                        for e in episodes])
-    return LinearDiscriminantAnalysis(solver="eigen", shrinkage="auto").fit(x, y)
+    """auto itself on observations obs [ep -> [T, D]] (auto_dev.run) -> (summary, CUSUM height)."""
+    cal, _, out = auto_dev.run({**S, "obs": obs}, dataclasses.asdict(cfg))
+    return out["all"], cal.height
 
 
 def evaluate(S, align, cmp, cfg, weights=None):
@@ -128,12 +117,10 @@ def evaluate(S, align, cmp, cfg, weights=None):
 
 
 def table(roots, out: Path):
-    import auto_dev
-
     lines = ["# auto_latent on random_conv latents: development files only", "",
-             "Written by `scripts/dev/auto_latent_phase.py ... --table` (the package's auto, `AutoConfig(phase_bins=...)`). "
-             "Against the command fork; within 8, late > 8 (share of failures), median |error|, worst early / late, "
-             "CUSUM height.", "",
+             ("Written by `scripts/dev/auto_latent_phase.py ... --table` (the package's auto, "
+              "`AutoConfig(phase_bins=...)`). Against the command fork; within 8, late > 8 (share of failures), "
+              "median |error|, worst early / late, CUSUM height."), "",
              "| file | space | phase_bins | within 8 | late > 8 | median | worst early | worst late | height |",
              "|---|---|---|---|---|---|---|---|---|"]
     for root in roots:
@@ -184,8 +171,8 @@ def main():
               f"late8 {r['late_8']:.2f} med {r['median_abs']:4.1f} worst {r['worst_early']}/{r['worst_late']} "
               f"height {h:.1f}", flush=True)
     for bins in args.bins:
-        lda = sklearn_phase([full[s] for s in succ], bins)
-        z = {e: np.ascontiguousarray(lda.transform(full[e]), np.float64) for e in eps}
+        proj = A.phase_projection([full[s] for s in succ], bins)  # the package's (scikit-learn LDA, Ledoit-Wolf)
+        z = {e: np.ascontiguousarray(full[e] @ proj) for e in eps}
         r, h = auto(S, z, cfg)
         print(f"{args.space} {'sklearn LDA LW b' + str(bins) + ' alone':40s} w8 {r['within_8']:.2f} "
               f"late8 {r['late_8']:.2f} med {r['median_abs']:4.1f} worst {r['worst_early']}/{r['worst_late']} "

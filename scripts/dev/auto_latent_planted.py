@@ -1,5 +1,5 @@
 """Development (issue 13, session 24): how often auto_latent (default) or auto (`auto`) dates a planted fork late by
-more than 2 on 60 random embedded planted tasks (`embedded_task` of tests/core/test_auto_latent.py: 6-16 pairs,
+more than 2 on 60 random embedded planted tasks (`core.synthetic.embedded_task`, the tests' embedding: 6-16 pairs,
 32-512 latent columns, per-episode constants 0-3x the path, per-frame noise 0-0.5).
 
     .venv/bin/python scripts/dev/auto_latent_planted.py        # auto_latent
@@ -7,22 +7,21 @@ more than 2 on 60 random embedded planted tasks (`embedded_task` of tests/core/t
 """
 
 import sys
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests" / "core"))
-from test_auto_latent import LATENT, _errors, embedded_task
-
 from lerobot_fork.core.auto import AutoConfig
+from lerobot_fork.core.detectors import mine_auto
+from lerobot_fork.core.synthetic import embedded_task
 
-config = AutoConfig() if sys.argv[1:] == ["auto"] else LATENT
+config = AutoConfig(phase_bins=0 if sys.argv[1:] == ["auto"] else 20)
 rng = np.random.default_rng(0)
 worst = []
 for _ in range(60):
     seed, pairs = int(rng.integers(0, 10000)), int(rng.integers(6, 16))
     dim, nuisance, noise = int(rng.choice([32, 128, 512])), float(rng.uniform(0, 3)), float(rng.uniform(0.0, 0.5))
-    _, err = _errors(embedded_task(seed, pairs=pairs, dim=dim, nuisance=nuisance, noise=noise), config)
+    task = embedded_task(seed, pairs=pairs, dim=dim, nuisance=nuisance, noise=noise)
+    err = mine_auto([p[:4] for p in task], config).tau_f - np.array([p[4] for p in task])
     worst.append(int(err.max()))
     if err.max() > 2:
         print(f"late: seed {seed} pairs {pairs} dim {dim} nuisance {nuisance:.2f} noise {noise:.2f} errors {err}")

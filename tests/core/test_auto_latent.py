@@ -7,24 +7,10 @@ from lerobot_fork.core.auto import AutoConfig, detect, phase_labels, phase_proje
 from lerobot_fork.core.config import PRESETS, default_preset, get_preset
 from lerobot_fork.core.detectors import mine, mine_auto
 from lerobot_fork.core.monitor import MonitorConfig
-from lerobot_fork.core.synthetic import planted_task
+from lerobot_fork.core.synthetic import embedded_task
 from lerobot_fork.errors import ForkError
 
 LATENT = AutoConfig(phase_bins=20)
-
-
-def embedded_task(seed, pairs=12, dim=128, nuisance=1.0, noise=0.2):
-    """A planted task seen through a linear embedding: each pair's attempts also carry a constant of their own in
-    every latent column (what tells episodes apart: where the can stands, the light) and per-frame noise."""
-    rng = np.random.default_rng(seed)
-    task = planted_task(rng, pairs=pairs, noise=0.01, jump=0.5)
-    mix = rng.normal(size=(6, dim)) / np.sqrt(6)
-    out = []
-    for os_, as_, of_, af_, fork in task:
-        c = nuisance * rng.normal(size=dim)
-        out.append((os_ @ mix + c + noise * rng.normal(size=(len(os_), dim)), as_,
-                    of_ @ mix + c + noise * rng.normal(size=(len(of_), dim)), af_, fork))
-    return out
 
 
 def _errors(task, config=LATENT):

@@ -56,3 +56,19 @@ def planted_task(rng, pairs=12, dim=6, adim=3, lengths=(90, 130), fork_range=(0.
         out.append(planted_pair(rng, ts, fork, tf, dim, adim, noise, float(rng.uniform(-warp, warp)), jump, task,
                                 start_spread * rng.normal(size=dim)))
     return out
+
+
+def embedded_task(seed, pairs=12, dim=128, nuisance=1.0, noise=0.2):
+    """A planted task (`planted_task`, action jump 0.5) seen through a random linear embedding into `dim` columns, as
+    an image encoder's latents: each pair's attempts also carry a constant of their own in every column (std
+    `nuisance`: what tells episodes apart, where the can stands, the light) and per-frame noise (std `noise`).
+    Returns [(obs_s, act_s, obs_f, act_f, fork), ...]."""
+    rng = np.random.default_rng(seed)
+    task = planted_task(rng, pairs=pairs, noise=0.01, jump=0.5)
+    mix = rng.normal(size=(6, dim)) / np.sqrt(6)
+    out = []
+    for os_, as_, of_, af_, fork in task:
+        c = nuisance * rng.normal(size=dim)
+        out.append((os_ @ mix + c + noise * rng.normal(size=(len(os_), dim)), as_,
+                    of_ @ mix + c + noise * rng.normal(size=(len(of_), dim)), af_, fork))
+    return out
