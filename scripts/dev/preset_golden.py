@@ -6,7 +6,10 @@ code of commit 6f8f1e5 (before the detectors were split into one module each), e
 rewritten when auto learned to compare with the success between its frames (session 5) and again when its start
 became the median of its first frames (session 20, `--only auto`: no fork moved, the signals did) and when it learned
 that a failure can rejoin the successes (session 21: only the config hashes moved); `auto_latent`'s entries were
-added when it was (session 24, `--only auto_latent`); every other entry is still 6f8f1e5's:
+added when it was (session 24, `--only auto_latent`); both were rewritten when auto learned to date a fork back over
+its rising flank (session 25, `--only auto` then `--only auto_latent`: on the sample 2 forks of auto's and 6 of
+auto_latent's moved 1-4 frames earlier, on the planted pairs 3 of auto_latent's by 1-2); every other entry is still
+6f8f1e5's:
 
     .venv/bin/python scripts/dev/preset_golden.py tests/core/data/preset_golden.json [--only auto]
 """

@@ -141,6 +141,49 @@ def test_an_excursion_restarts_after_the_failure_rejoined_the_null():
     assert cusum_alarm(steady, 4.0, 1) == cusum_alarm(steady, 4.0) == (1, False)
 
 
+def test_a_fork_is_dated_back_over_its_rising_flank():
+    # the failure leaves the successes' typical range at 10 (e above the null's upper quartile, here 0.5) and
+    # crosses the upper quantile (e > 1) only at 13: dated to 10, not 13; frames at or under the level stop it
+    e = np.array([0.2] * 10 + [0.6, 0.8, 0.9] + [2.0] * 8)
+    assert cusum_alarm(e, 3.0) == (13, False)
+    assert cusum_alarm(e, 3.0, 0, 0.5) == (10, False)
+    assert cusum_alarm(e, 3.0, 0, 0.85) == (12, False)
+    assert cusum_alarm(e, 100.0, 0, 0.5) == (10, True)  # the fallback's excursion too
+    assert cusum_alarm(np.array([0.7, 0.7, 2.0, 2.0, 2.0]), 1.5, 0, 0.5) == (0, False)  # to the first frame at most
+    bump = np.array([0.5, 0.5, 3.0, 3.0, 3.0, 2.0] + [0.6] * 6 + [4.0, 4.0, 4.0, 4.0])
+    assert cusum_alarm(bump, 8.0, 6, 0.7) == (12, False)  # a return under the level is not crossed back
+    assert cusum_alarm(bump, 8.0, 6, 0.55) == (2, False)  # ... a return above it is (then the bump's own start)
+
+
+def test_flank_level_is_the_null_quantile_of_e():
+    from lerobot_fork.core.auto import divergence, pair_components
+
+    pairs = planted_task(np.random.default_rng(5), pairs=10, noise=0.03)
+    successes = [(p[0], p[1]) for p in pairs]
+    cfg = AutoConfig()
+    cal = calibrate(successes, [0, 1, 2], [], cfg)
+    partner = cal.extra["partners"]
+    null_e = np.concatenate([
+        divergence(pair_components(successes[partner[k]][0], successes[partner[k]][1], successes[k][0],
+                                   successes[k][1], cal.obs_scale, cal.act_scale, np.array([0, 1, 2]),
+                                   np.zeros(0, np.int64), cfg.action_eps, cfg.tolerance, cfg.discrete_tolerance,
+                                   cfg.start_frames)[0], cal.unit, cfg.smooth_width)
+        for k in range(len(successes))])
+    assert cal.flank_level == pytest.approx(np.quantile(null_e, cfg.flank))
+    assert calibrate(successes, [0, 1, 2], [], AutoConfig(flank=0.0)).flank_level == np.inf
+    for bad in (1.0, -0.1):
+        with pytest.raises(ForkError, match="flank"):
+            AutoConfig(flank=bad)
+
+
+def test_auto_without_its_flank_keeps_the_hash_recorded_before_it():
+    # flank was added in session 25 (default 0.75); at 0 it is the detector from before, with that one's hash
+    # (the golden file's auto and auto_latent hashes at f9035b3, recorded beside datasets curated before it)
+    assert AutoConfig(flank=0.0).hash() == "f2c483ef4ebd"
+    assert AutoConfig(phase_bins=20, flank=0.0).hash() == "dbdb04407285"
+    assert AutoConfig().hash() != AutoConfig(flank=0.0).hash()
+
+
 def test_rejoin_frames_follow_the_success_length():
     pairs = planted_task(np.random.default_rng(5), pairs=10, noise=0.03)
     successes = [(p[0], p[1]) for p in pairs]

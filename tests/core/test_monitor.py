@@ -208,3 +208,21 @@ def test_a_library_saved_before_the_stall_term_loads_without_it(task, tmp_path):
     assert not r["stall"].any()
     over = np.flatnonzero(r["score"] > old.threshold)
     assert r["alarm"] == (int(over[0]) if over.size else None)  # S alone decides
+
+
+def test_a_library_saved_before_a_detector_knob_loads_it_as_it_was(task, tmp_path):
+    # auto's flank (session 25) dates forks; a library's detector config saved before it loads with flank 0, the
+    # detector it was saved with, and otherwise as saved
+    import json
+
+    from lerobot_fork.core.auto import AutoConfig
+    from lerobot_fork.monitor.library_io import load_library, save_library
+
+    lib = calibrate_threshold(task["library"], task["calibration"], alpha=0.1)
+    save_library(lib, tmp_path / "lib")
+    assert load_library(tmp_path / "lib").config.detector == lib.config.detector  # saved with it: as saved
+    meta = json.loads((tmp_path / "lib" / "library.json").read_text())
+    del meta["config"]["detector"]["flank"]
+    (tmp_path / "lib" / "library.json").write_text(json.dumps(meta))
+    old = load_library(tmp_path / "lib").config.detector
+    assert old == lib.config.detector.replace(flank=AutoConfig.added["flank"]) and old.flank == 0.0

@@ -40,6 +40,9 @@ Per pair (failure f against its success s):
    frame of the highest excursion (fallback). An excursion restarts where e leaves the null again after the
    failure has been back inside it (e <= 1) for `rejoin` of the median success length: an earlier bump that
    returned is not the fork, even while S is still decaying from it.
+6. Date: the excursion's start is where e first went over 1 (where the divergence is sure); the fork is dated
+   earlier, to the start of its rising flank: back over the frames just before it while e is above the null's
+   `flank` quantile of e (its upper quartile), where the failure had already left the successes' typical range.
 """
 
 from __future__ import annotations
@@ -82,6 +85,7 @@ class AutoConfig(Knobs):
     rejoin: float = 0.05  # back inside the null (e <= 1) for this share of the median success length: rejoined
     phase_bins: int = 0  # > 0: observations projected onto the successes' phase discriminants (step 0); 0: as they are
     phase_frames: int = 20_000  # ... fitted on at most this many success frames (every k-th of each success)
+    flank: float = 0.75  # a fork is dated back over the frames before its excursion with e above this null quantile
 
     def __post_init__(self):
         if not 0.5 <= self.quantile < 1.0 or not 0.0 < self.false_alarm < 1.0:
@@ -97,10 +101,15 @@ class AutoConfig(Knobs):
                             key="phase_bins")
         if isinstance(self.phase_frames, bool) or int(self.phase_frames) != self.phase_frames or self.phase_frames < 2:
             raise ForkError(f"phase_frames must be an integer >= 2, got {self.phase_frames!r}", key="phase_frames")
+        if not 0.0 <= self.flank < 1.0:
+            raise ForkError(f"flank must be a null quantile in [0, 1) (0: no flank dating), got {self.flank!r}",
+                            key="flank")
 
     detector = "auto"
     legacy = None  # hash = sha256 of every knob and the detector's name (knobs.py)
-    added: ClassVar[dict] = {"phase_bins": 0, "phase_frames": 20_000}  # so hashes recorded before them stay valid
+    # knobs added after the first hashes, at the value that reproduces the detector from before them (a hash drops
+    # a knob there, so hashes recorded before it stay valid; a saved config without it loads with that value)
+    added: ClassVar[dict] = {"phase_bins": 0, "phase_frames": 20_000, "flank": 0.0}
     align = "dtw"  # fixed: unconstrained DTW (reported beside the other detectors' alignment)
     min_length = 2  # shortest attempt the detector accepts
 
@@ -116,12 +125,14 @@ class Calibration:
     null_pairs: int
     null_alarm_rate: float  # share of null pairs whose CUSUM reaches the height (<= false_alarm)
     rejoin_frames: int = 0  # frames inside the null after which a failure has rejoined the successes (0: never)
+    flank_level: float = math.inf  # the null's `flank` quantile of e: a fork's rising flank is dated from there
     extra: dict = field(default_factory=dict, compare=False)
     projection: np.ndarray | None = field(default=None, compare=False)  # [D_raw, D] step 0's map (None: none)
 
     def as_report(self) -> dict:
         out = {"null_pairs": self.null_pairs, "null_alarm_rate": round(self.null_alarm_rate, 4),
                "height": round(float(self.height), 4), "rejoin_frames": self.rejoin_frames,
+               **({"flank_level": round(float(self.flank_level), 4)} if math.isfinite(self.flank_level) else {}),
                "units": {c: round(float(u), 6) for c, u in zip(COMPONENTS, self.unit)}}
         if self.projection is not None:
             out["projection"] = list(self.projection.shape)
@@ -358,12 +369,22 @@ def cusum_max(e):
 
 
 @numba.njit(cache=True)
-def cusum_alarm(e, height, rejoin=0):
+def flank_start(e, start, level):
+    """The first frame of the run of frames with e > level that ends just before `start` (start itself where the
+    frame before it is at or under level): the rising flank of the excursion that starts there (module doc, 6)."""
+    while start > 0 and e[start - 1] > level:
+        start -= 1
+    return start
+
+
+@numba.njit(cache=True)
+def cusum_alarm(e, height, rejoin=0, flank_level=np.inf):
     """-> (first frame of the first excursion of S = max(0, S + e - 1) above height, False); without an alarm,
     (first frame of the excursion that got highest, True): the likeliest fork of a failure that never left the
     successes' range for long (a single frame with the largest e when S never left 0). An excursion restarts
     where e leaves the null again after `rejoin` (> 0) frames inside it (e <= 1): the failure had rejoined the
-    successes, and S had not yet decayed from an earlier bump."""
+    successes, and S had not yet decayed from an earlier bump. Either frame is then moved back over its rising
+    flank, the frames just before it with e > flank_level (inf: not moved)."""
     s = 0.0
     start = 0
     inside = 0  # frames in a row with e <= 1
@@ -374,10 +395,10 @@ def cusum_alarm(e, height, rejoin=0):
         inside = inside + 1 if e[i] <= 1.0 else 0
         s = max(0.0, s + e[i] - 1.0)
         if s > height:
-            return start, False
+            return flank_start(e, start, flank_level), False
         if s > best:
             best, best_start = s, start
-    return best_start, True
+    return flank_start(e, best_start, flank_level), True
 
 
 @numba.njit(cache=True)
@@ -465,11 +486,13 @@ def calibrate(successes, dir_cols, disc_cols, config: AutoConfig = AutoConfig())
     unit[2] = max(unit[2], 0.5) if len(disc_cols) else 0.0  # a zero unit leaves its component out
     if len(dir_cols) == 0:
         unit[0] = unit[1] = 0.0
-    maxima = np.array([cusum_max(divergence(c, unit, config.smooth_width)) for c in comps])
+    null_e = [divergence(c, unit, config.smooth_width) for c in comps]
+    maxima = np.array([cusum_max(e) for e in null_e])
     height = max(float(np.quantile(maxima, 1.0 - config.false_alarm, method="higher")), 1.0)
     rejoin = max(1, round(config.rejoin * float(np.median([len(o) for o in obs])))) if config.rejoin > 0 else 0
+    flank_level = float(np.quantile(np.concatenate(null_e), config.flank)) if config.flank > 0 else math.inf
     return Calibration(obs_scale, act_scale, unit, height, len(obs), float(np.mean(maxima > height)), rejoin,
-                       {"partners": partner}, projection)
+                       flank_level, {"partners": partner}, projection)
 
 
 def detect(os_, as_, of_, af_, calibration: Calibration, dir_cols, disc_cols, config: AutoConfig = AutoConfig(),
@@ -483,23 +506,23 @@ def detect(os_, as_, of_, af_, calibration: Calibration, dir_cols, disc_cols, co
                                    np.asarray(disc_cols, np.int64), config.action_eps, config.tolerance,
                                    config.discrete_tolerance, config.start_frames)
     e = divergence(comp, calibration.unit, config.smooth_width)
-    tau_f, fallback = cusum_alarm(e, calibration.height, calibration.rejoin_frames)
+    tau_f, fallback = cusum_alarm(e, calibration.height, calibration.rejoin_frames, calibration.flank_level)
     if with_state:
         return int(tau_f), bool(fallback), e, lo, hi, comp[:, 3] / calibration.unit[3]
     return int(tau_f), bool(fallback), e, lo, hi
 
 
 @numba.njit(cache=True)
-def _mine_batch(obs_s, act_s, obs_f, act_f, off_s, off_f, obs_scale, act_scale, unit, height, rejoin, dir_cols,
-                disc_cols, eps, tol, tol_disc, start, width, jmap_out, d_o_out, e_out, cand_out, tau_s, tau_f,
-                fallback):
+def _mine_batch(obs_s, act_s, obs_f, act_f, off_s, off_f, obs_scale, act_scale, unit, height, rejoin, flank_level,
+                dir_cols, disc_cols, eps, tol, tol_disc, start, width, jmap_out, d_o_out, e_out, cand_out, tau_s,
+                tau_f, fallback):
     """Every packed pair in one compiled loop (`mine_auto`): the success-axis signals and the fork of each."""
     for k in range(off_s.shape[0] - 1):
         a, b, c, d = off_s[k], off_s[k + 1], off_f[k], off_f[k + 1]
         comp, lo, hi = pair_components(obs_s[a:b], act_s[a:b], obs_f[c:d], act_f[c:d], obs_scale, act_scale,
                                        dir_cols, disc_cols, eps, tol, tol_disc, start)
         e = divergence(comp, unit, width)
-        t, fb = cusum_alarm(e, height, rejoin)
+        t, fb = cusum_alarm(e, height, rejoin, flank_level)
         jmap = jmap_out[a:b]
         jmap[:] = -1
         for i in range(d - c - 1, -1, -1):  # the first failure frame matched to each success frame
@@ -542,9 +565,9 @@ def mine_auto(pairs: Sequence, config: AutoConfig = AutoConfig(), pair_ids: Sequ
     tau_s, tau_f = np.zeros(len(ts), np.int64), np.zeros(len(ts), np.int64)
     fallback = np.zeros(len(ts), np.bool_)
     _mine_batch(*packed, off, off_f, calibration.obs_scale, calibration.act_scale, calibration.unit,
-                float(calibration.height), int(calibration.rejoin_frames), cont, disc, float(config.action_eps),
-                int(config.tolerance), int(config.discrete_tolerance), int(config.start_frames),
-                int(config.smooth_width), flat["jmap"], flat["d_o"], flat["d_a"], flat["candidates"], tau_s, tau_f,
+                float(calibration.height), int(calibration.rejoin_frames), float(calibration.flank_level), cont, disc,
+                float(config.action_eps), int(config.tolerance), int(config.discrete_tolerance),
+                int(config.start_frames), int(config.smooth_width), flat["jmap"], flat["d_o"], flat["d_a"], flat["candidates"], tau_s, tau_f,
                 fallback)
     flat["score_raw"][:] = flat["score"][:] = flat["d_a"]
     return batch_forks(pair_ids, config, ts, tf, off, flat, ts.copy(), tau_s, tau_f, fallback, calibration)

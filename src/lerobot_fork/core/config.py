@@ -195,13 +195,14 @@ PRESETS.update({
 })
 
 # The self-calibrating, layout-free detector (core/auto.py): no column index and no constant in any dataset's
-# units; quantile 0.925 and false alarm 0.2 are the middle of the plateau found on the development files
-# (docs/fork_accuracy.md, "auto").
+# units; quantile 0.925 and false alarm 0.2 are the middle of the plateau found on the development files, the
+# flank quantile 0.75 the null's upper quartile (docs/fork_accuracy.md, "auto").
 PRESETS["auto"] = Preset(
     "auto", AutoConfig(), ACTION_ROLES,
     "Self-calibrating detector: every column in units of how much two successes from nearby starts disagree in "
     "it; fork = start of the first CUSUM excursion that no more than 20 % of success-vs-success comparisons "
-    "reach. Reads the action columns' roles (continuous, discrete). Not in the paper.",
+    "reach, dated back over its rising flank (the frames before it above the null's upper quartile). Reads the "
+    "action columns' roles (continuous, discrete). Not in the paper.",
 )
 
 # auto on frozen-encoder latents: the observations first projected onto the Fisher directions of the successes'

@@ -129,7 +129,9 @@ def load_library(path) -> Library:
     if meta.get("format") != FORMAT:
         raise ForkError(f"format {meta.get('format')!r}, expected {FORMAT!r}", file=path / "library.json")
     cfg = meta["config"]
-    detector = AutoConfig(**{k: v for k, v in cfg["detector"].items() if k in AutoConfig.__dataclass_fields__})
+    # a knob added to the detector after the library was saved loads at the value that was its behaviour before
+    detector = AutoConfig(**{**AutoConfig.added, **{k: v for k, v in cfg["detector"].items()
+                                                    if k in AutoConfig.__dataclass_fields__}})
     # a library saved before step_cap existed scored uncapped, one saved before the stall term had none: each
     # loads as it was calibrated
     config = MonitorConfig(neighbours=cfg["neighbours"], alpha=cfg["alpha"], detector=detector,
