@@ -25,19 +25,19 @@ FILES = {
     "scripted_mixed_s7": ("development (new in session 19)", "many"),
     "scripted_mixed_s0_robomimic_obs": ("development (new in session 20: s0 with robomimic's observations)", "many"),
     "scripted_mixed_s7_robomimic_obs": ("development (new in session 20: s7 with robomimic's observations)", "many"),
-    "scripted_mixed_s8": ("development (new in session 21)", "twice (v3, v4)"),
-    "scripted_mixed_s9": ("development (new in session 21)", "twice (v3, v4)"),
-    "scripted_mixed_s2": ("test", "4 times (v1, v2, v3, v4)"),
-    "scripted_mixed_s3": ("test", "4 times (v1, v2, v3, v4)"),
+    "scripted_mixed_s8": ("development (new in session 21)", "v3, v4, v6; tuned on in session 25"),
+    "scripted_mixed_s9": ("development (new in session 21)", "v3, v4, v6; tuned on in session 25"),
+    "scripted_mixed_s2": ("test", "5 times (v1, v2, v3, v4, v6)"),
+    "scripted_mixed_s3": ("test", "5 times (v1, v2, v3, v4, v6)"),
     "operator_mixed_s23": ("test (second demonstrator family)",
-                           "4 times (v1, v2 on an earlier build of the file, sha256 659eeea0e45d..., lost; v3, v4)"),
+                           "5 times (v1, v2 on an earlier build of the file, sha256 659eeea0e45d..., lost; v3, v4, v6)"),
     "operator_mixed_s20": ("test (second demonstrator family, earlier operator version)", "twice (v1, v2)"),
-    "scripted_mixed_s6": ("test (control: the same pairs, the generator's own observations)", "3 times (v2-v4)"),
+    "scripted_mixed_s6": ("test (control: the same pairs, the generator's own observations)", "4 times (v2-v4, v6)"),
     "scripted_mixed_s6_robomimic_obs": ("test (observations from robomimic's dataset_states_to_obs.py)",
-                                        "3 times (v2-v4)"),
-    "scripted_img_s4_state": ("test (rendered pairs, state space)", "4 times (v2-v5)"),
-    "scripted_img_s4_latent": ("test (rendered pairs, random_conv latents)", "4 times (v2-v5; auto_latent once)"),
-    "scripted_img_s4_hybrid": ("test (rendered pairs, state + random_conv latents)", "once with auto (v5)"),
+                                        "4 times (v2-v4, v6)"),
+    "scripted_img_s4_state": ("test (rendered pairs, state space)", "5 times (v2-v6)"),
+    "scripted_img_s4_latent": ("test (rendered pairs, random_conv latents)", "5 times (v2-v6; auto_latent twice)"),
+    "scripted_img_s4_hybrid": ("test (rendered pairs, state + random_conv latents)", "twice (v5, v6)"),
 }
 ROWS = (("auto_latent", "dtw"), ("auto", "dtw"), ("action_cusum_can", "dtw"), ("action_onset_can", "dtw"),
         ("paper", "time"))
@@ -69,9 +69,15 @@ def _moved(old_path, labels, new_path, presets=("auto", "auto")) -> list[str]:
 
 
 def _v4(name: str) -> Path:
-    """The v4 forks of a file: kept in acc_auto_v4/ where a later look rewrote its folder."""
+    """The v4 forks of a file: kept in acc_auto_v4/ where session 24 rewrote its folder, else in acc_auto_v5/ (the
+    folders as they were before session 25 rewrote them)."""
     kept = RESULTS / "acc_auto_v4" / f"{name}.per_pair.csv"
-    return kept if kept.exists() else RESULTS / f"acc_auto_{name}" / "per_pair.csv"
+    return kept if kept.exists() else _v5(name)
+
+
+def _v5(name: str) -> Path:
+    """A file's forks before the rising-flank dating (session 25): its folder's per_pair.csv as it was, in acc_auto_v5/."""
+    return RESULTS / "acc_auto_v5" / f"{name}.per_pair.csv"
 
 
 def build() -> str:
@@ -111,10 +117,15 @@ def build() -> str:
     lines += ["", ("The rendered test file's last look with auto (v4, session 21, `acc_auto_v4/`) against auto there "
                    "now (v5, session 24: a new build of the file) and against auto_latent (the default with --space "
                    "latent since session 24): forks that moved"), ""]
-    lines += _moved(lambda name: RESULTS / "acc_auto_v4" / f"{name}.per_pair.csv", ("v4 auto", "v5 auto"),
-                    lambda name: RESULTS / f"acc_auto_{name}" / "per_pair.csv")
+    lines += _moved(lambda name: RESULTS / "acc_auto_v4" / f"{name}.per_pair.csv", ("v4 auto", "v5 auto"), _v5)
     lines += _moved(lambda name: RESULTS / "acc_auto_v4" / f"{name}.per_pair.csv", ("v4 auto", "v5 auto_latent"),
-                    lambda name: RESULTS / f"acc_auto_{name}" / "per_pair.csv", ("auto", "auto_latent"))
+                    _v5, ("auto", "auto_latent"))
+    lines += ["", ("Before a fork was dated back over its rising flank (v5 for the rendered file, v4 for the others, "
+                   "`acc_auto_v5/`) against now (v6, session 25; scripted seeds 2, 3, 6 and rendered seed 4 are new "
+                   "builds, so their forks can move with the build too): forks that moved"), ""]
+    lines += _moved(_v5, ("v5", "v6"), lambda name: RESULTS / f"acc_auto_{name}" / "per_pair.csv")
+    lines += _moved(_v5, ("v5 auto_latent", "v6 auto_latent"), lambda name: RESULTS / f"acc_auto_{name}" / "per_pair.csv",
+                    ("auto_latent", "auto_latent"))
     lines.append("")
     for name in FILES:
         rec = RESULTS / f"acc_auto_{name}" / "record.json"
