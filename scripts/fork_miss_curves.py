@@ -54,11 +54,15 @@ def describe(e, st, tau, truth, height, rejoin):
             break
         inside += 1
     frac = float(np.mean(e[truth:tau] <= 1.0)) if tau > truth else 0.0
-    restarted = bool(np.any(s[truth:tau] > 0)) and tau > truth
+    seg = s[truth:tau]
+    rose = bool(np.any(seg > 0))
+    back = rose and bool(np.any(seg[int(np.argmax(seg > 0)):] == 0.0))  # else the rejoin rule restarted it
+    how = ("; S stayed at 0 until the detection" if not rose else
+           f"; S rose after the fork (to {s[truth:tau].max():.2f}) and fell back to 0 before the alarming excursion"
+           if back else f"; S rose after the fork (to {s[truth:tau].max():.2f}) and the alarming excursion restarted "
+           f"after a return of {rejoin} frames inside the null (the rejoin rule)")
     return (f"e <= 1 for the first {inside} frames after the command fork, {frac:.0%} of the frames up to the "
-            f"detection (mean e {np.mean(e[truth:tau]):.2f}, largest {e[truth:tau].max():.2f})"
-            + (f"; S had risen after the fork (to {s[truth:tau].max():.2f}) and the alarming excursion restarted "
-               f"after a return of {rejoin} frames" if restarted else "; S stayed at 0 until the detection"))
+            f"detection (mean e {np.mean(e[truth:tau]):.2f}, largest {e[truth:tau].max():.2f})" + how)
 
 
 def main():
