@@ -36,8 +36,12 @@ def cusum(e):
 
 
 def describe(e, st, tau, truth, height, rejoin):
+    from lerobot_fork.core.auto import cusum_alarm
+
     s = cusum(e)
     err = tau - truth
+    start = int(cusum_alarm(e, height, rejoin)[0])  # the excursion's start before the flank dated it back
+    flank = f" (its excursion starts at {start}; the rising flank dates it {start - tau} earlier)" if start != tau else ""
     if err < 0:
         before = s[:truth]
         reached = bool(np.any(before > height))
@@ -45,9 +49,9 @@ def describe(e, st, tau, truth, height, rejoin):
         kind = (f"S over the height at {first_over} ({first_over - truth:+d}), before the command fork: the failure "
                 f"left the null first (largest state component before the fork {st[:truth].max():.1f} units, "
                 f"largest e {e[:truth].max():.1f})") if reached else \
-            (f"excursion from {tau} carried over the height by the fork: S between {tau} and the fork "
+            (f"excursion from {start} carried over the height by the fork: S between {tau} and the fork "
              f"{s[tau:truth].min():.2f}-{s[tau:truth].max():.2f}, e there median {np.median(e[tau:truth]):.2f}")
-        return kind
+        return kind + flank
     inside = 0
     for v in e[truth:tau]:
         if v > 1.0:
@@ -62,7 +66,7 @@ def describe(e, st, tau, truth, height, rejoin):
            if back else f"; S rose after the fork (to {s[truth:tau].max():.2f}) and the alarming excursion restarted "
            f"after a return of {rejoin} frames inside the null (the rejoin rule)")
     return (f"e <= 1 for the first {inside} frames after the command fork, {frac:.0%} of the frames up to the "
-            f"detection (mean e {np.mean(e[truth:tau]):.2f}, largest {e[truth:tau].max():.2f})" + how)
+            f"detection (mean e {np.mean(e[truth:tau]):.2f}, largest {e[truth:tau].max():.2f})" + how + flank)
 
 
 def main():
@@ -72,6 +76,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("root", type=Path)
     ap.add_argument("--space", default="state", choices=["state", "latent", "hybrid"])
+    ap.add_argument("--look", default="", help="what the header says of this look at the file")
     args = ap.parse_args()
     name = default_preset(args.space)
     cfg = get_preset(name)
@@ -79,6 +84,8 @@ def main():
     data = load(args.root, args.space)
     succ = sorted({s for _, s, _ in data["pairs"]})
     cal = calibrate([(data["obs"][s], data["act"][s]) for s in succ], DIR, DISC, cfg)
+    print(f"# `scripts/fork_miss_curves.py {args.root}{' --space ' + args.space if args.space != 'state' else ''}`"
+          f"{' (' + args.look + ')' if args.look else ''}")
     print(f"# {args.root.name}, {args.space} space, preset {name}: height {cal.height:.2f}, rejoin "
           f"{cal.rejoin_frames} frames, units {({k: round(v, 3) for k, v in cal.as_report()['units'].items()})}")
     n = late = early = 0
