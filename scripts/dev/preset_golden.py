@@ -8,8 +8,9 @@ became the median of its first frames (session 20, `--only auto`: no fork moved,
 that a failure can rejoin the successes (session 21: only the config hashes moved); `auto_latent`'s entries were
 added when it was (session 24, `--only auto_latent`); both were rewritten when auto learned to date a fork back over
 its rising flank (session 25, `--only auto` then `--only auto_latent`: on the sample 2 forks of auto's and 6 of
-auto_latent's moved 1-4 frames earlier, on the planted pairs 3 of auto_latent's by 1-2); every other entry is still
-6f8f1e5's:
+auto_latent's moved 1-4 frames earlier, on the planted pairs 3 of auto_latent's by 1-2), and auto_latent's once more
+when its flank became 0.6 (against 0.75: on the sample 5 forks 1-19 frames earlier, on the planted pairs 9 by 1-4);
+every other entry is still 6f8f1e5's:
 
     .venv/bin/python scripts/dev/preset_golden.py tests/core/data/preset_golden.json [--only auto]
 """

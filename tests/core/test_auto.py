@@ -181,6 +181,7 @@ def test_auto_without_its_flank_keeps_the_hash_recorded_before_it():
     # (the golden file's auto and auto_latent hashes at f9035b3, recorded beside datasets curated before it)
     assert AutoConfig(flank=0.0).hash() == "f2c483ef4ebd"
     assert AutoConfig(phase_bins=20, flank=0.0).hash() == "dbdb04407285"
+    assert get_preset("auto").flank == 0.75 and get_preset("auto_latent").flank == 0.6
     assert AutoConfig().hash() != AutoConfig(flank=0.0).hash()
 
 

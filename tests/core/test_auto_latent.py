@@ -10,7 +10,7 @@ from lerobot_fork.core.monitor import MonitorConfig
 from lerobot_fork.core.synthetic import embedded_task
 from lerobot_fork.errors import ForkError
 
-LATENT = AutoConfig(phase_bins=20)
+LATENT = get_preset("auto_latent")  # the preset: phase_bins 20, flank 0.6
 
 
 def _errors(task, config=LATENT):

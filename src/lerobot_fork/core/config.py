@@ -207,9 +207,10 @@ PRESETS["auto"] = Preset(
 
 # auto on frozen-encoder latents: the observations first projected onto the Fisher directions of the successes'
 # phase in 20 bins (5 % of the task each, the runtime monitor's phase bins), learned on the successes alone
-# (core/auto.py, step 0; docs/fork_accuracy.md has the development numbers that chose it).
+# (core/auto.py, step 0); forks dated back over the frames above the null's 60 % quantile of e, the middle of the
+# 0.5-0.7 plateau of the rendered development files (docs/fork_accuracy.md has the numbers that chose both).
 PRESETS["auto_latent"] = Preset(
-    "auto", AutoConfig(phase_bins=20), ACTION_ROLES,
+    "auto", AutoConfig(phase_bins=20, flank=0.6), ACTION_ROLES,
     "auto for image-embedding observations (--space latent): the latents projected onto the directions that tell "
     "the successes' phase (20 time-normalized bins) apart, learned on the successes, then auto. Not in the paper.",
 )
