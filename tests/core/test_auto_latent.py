@@ -27,8 +27,8 @@ def test_phase_labels_split_each_attempt_evenly():
 @pytest.mark.parametrize("seed", range(4))
 def test_planted_forks_in_an_embedding_are_never_late(seed):
     # per-episode constants as large as the path and noise 0.2: never late. Not a property of every embedding:
-    # with constants up to 3x the path, 9 of 60 random tasks had a fork late by more than 2 (auto on the raw
-    # embedding: 13 of the same 60; docs/fork_accuracy.md, auto_latent)
+    # with constants up to 3x the path, 4 of 60 random tasks have a fork late by more than 2 (auto on the raw
+    # embedding: 12 of the same 60; scripts/dev/auto_latent_planted.py, docs/fork_accuracy.md, auto_latent)
     batch, err = _errors(embedded_task(seed))
     assert err.max() <= 2 and np.median(np.abs(err)) == 0, err
     assert batch.calibration.projection.shape == (128, 19)  # bins - 1 discriminant directions
