@@ -9,7 +9,7 @@ pairs, calibrated on its first 50 pairs by each side) and checks that both give 
     git worktree add /tmp/base cb00c14
     .venv/bin/python benchmarks/bench_auto_ab.py --baseline-src /tmp/base/src
 
-Prints each side's median pairs/s and the median, min and max of the per-round time ratio.
+(--forks-may-differ for a change that moves forks on purpose.) Prints each side's median pairs/s and the median, min and max of the per-round time ratio.
 """
 
 from __future__ import annotations
@@ -56,16 +56,22 @@ def main():
     ap.add_argument("--baseline-src", type=Path, help="the `src` folder of the other revision")
     ap.add_argument("--pairs", type=int, default=2000)
     ap.add_argument("--rounds", type=int, default=10)
+    ap.add_argument("--forks-may-differ", action="store_true",
+                    help="time a change that moves forks on purpose (says so and goes on)")
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.worker:
         return worker(args.pairs)
     if args.baseline_src is None:
         ap.error("--baseline-src is required")
+    same = True
     sides = {"baseline": spawn(args.baseline_src.resolve(), args.pairs), "this tree": spawn(HERE_SRC, args.pairs)}
     digests = {name: p.stdout.readline().strip() for name, p in sides.items()}
     if len(set(digests.values())) != 1:
-        raise SystemExit(f"the two revisions give different forks on the benchmark task: {digests}")
+        if not args.forks_may_differ:
+            raise SystemExit(f"the two revisions give different forks on the benchmark task: {digests}")
+        print("the two revisions give different forks on the benchmark task (--forks-may-differ)")
+        same = False
     times = {name: [] for name in sides}
     for _ in range(args.rounds):
         for name, p in sides.items():  # one side at a time: the other waits on its stdin
@@ -78,7 +84,7 @@ def main():
     t_base, t_ours = np.array(times["baseline"]), np.array(times["this tree"])
     ratio = t_base / t_ours
     print(f"pairs: {args.pairs} (T 100-150, D 23, A 7), one thread each, {args.rounds} interleaved rounds, "
-          "same forks")
+          + ("same forks" if same else "forks differ"))
     print(f"baseline ({args.baseline_src}): {args.pairs / np.median(t_base):8.0f} pairs/s (median)")
     print(f"this tree ({HERE_SRC}): {args.pairs / np.median(t_ours):8.0f} pairs/s (median)")
     print(f"speed-up this / baseline: median {np.median(ratio):.2f}x (min {ratio.min():.2f}, max {ratio.max():.2f})")
