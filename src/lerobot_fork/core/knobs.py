@@ -5,7 +5,8 @@ knob; a config's hash is still the hash of that old MinerConfig's dict (`_OLD_MI
 knobs and by the values its presets had for the knobs it no longer has, `legacy`), with the knobs added after
 the paper's set dropped where they equal their old defaults. So every hash written before stays valid. The auto
 detector (`legacy = None`) hashes its own knobs and its name, less the knobs added later (`added`) where they
-equal their defaults.
+equal the value that gives the detector from before them (their default, or, for a knob that changed the
+default's forks, such as auto's flank, its "off" value: the new default then has a new hash).
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ class Knobs:
 
     detector: ClassVar[str] = ""
     legacy: ClassVar[dict | None] = {}
-    added: ClassVar[dict] = {}  # knobs added after the detector's hashes were first recorded, at their defaults
+    added: ClassVar[dict] = {}  # knobs added after the detector's hashes were first recorded, at their old-behaviour value
 
     @classmethod
     def knobs(cls) -> tuple[str, ...]:
