@@ -567,7 +567,7 @@ def mine_auto(pairs: Sequence, config: AutoConfig = AutoConfig(), pair_ids: Sequ
     _mine_batch(*packed, off, off_f, calibration.obs_scale, calibration.act_scale, calibration.unit,
                 float(calibration.height), int(calibration.rejoin_frames), float(calibration.flank_level), cont, disc,
                 float(config.action_eps), int(config.tolerance), int(config.discrete_tolerance),
-                int(config.start_frames), int(config.smooth_width), flat["jmap"], flat["d_o"], flat["d_a"], flat["candidates"], tau_s, tau_f,
-                fallback)
+                int(config.start_frames), int(config.smooth_width), flat["jmap"], flat["d_o"], flat["d_a"],
+                flat["candidates"], tau_s, tau_f, fallback)
     flat["score_raw"][:] = flat["score"][:] = flat["d_a"]
     return batch_forks(pair_ids, config, ts, tf, off, flat, ts.copy(), tau_s, tau_f, fallback, calibration)
